@@ -1,0 +1,66 @@
+#include "drift_field.h"
+
+#include <math.h>
+
+void drift_field_init(DriftField *field, double m11, double m12, double m21, double m22, double latitude) {
+    field->m11 = m11;
+    field->m12 = m12;
+    field->m21 = m21;
+    field->m22 = m22;
+    field->sin_lat = sin(latitude);
+    field->cos_lat = cos(latitude);
+}
+
+void drift_up(const DriftField *field, double tau, double up[3]) {
+    up[0] = field->cos_lat * cos(tau);
+    up[1] = field->cos_lat * sin(tau);
+    up[2] = field->sin_lat;
+}
+
+void drift_torque(const DriftField *field, const double up[3], const double k[3], double m[3]) {
+    const double c = k[0] * up[0] + k[1] * up[1] + k[2] * up[2];
+    const double a = field->m11 - 2.0 * field->m12 * c;
+    const double b = field->m21 - 2.0 * field->m22 * c;
+    const double up_x_k[3] = {up[1] * k[2] - up[2] * k[1], up[2] * k[0] - up[0] * k[2],
+                              up[0] * k[1] - up[1] * k[0]};
+    for (int i = 0; i < 3; i++) m[i] = a * up_x_k[i] + b * (up[i] - k[i] * c);
+}
+
+void drift_rhs(double tau, const double *k, double *dk_dtau, const void *ctx) {
+    const DriftField *field = (const DriftField *)ctx;
+    double up[3];
+    drift_up(field, tau, up);
+    drift_torque(field, up, k, dk_dtau);
+}
+
+void axis_from_angles(double rho, double sigma, double k[3]) {
+    const double nu = sin(rho);
+    k[0] = nu * cos(sigma);
+    k[1] = nu * sin(sigma);
+    k[2] = cos(rho);
+}
+
+double axis_polar_distance(const double k[3]) { return atan2(hypot(k[0], k[1]), k[2]); }
+
+double axis_azimuth_near(const double k[3], double reference) {
+    /* below this, atan2 of the rounding noise in k_x, k_y means nothing */
+    if (hypot(k[0], k[1]) < 1e-14) return reference;
+    const double two_pi = 6.283185307179586;
+    const double offset = atan2(k[1], k[0]) - reference;
+    return reference + (offset - two_pi * floor(offset / two_pi + 0.5));
+}
+
+double great_circle_angle(const double a[3], const double b[3]) {
+    const double cross[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    const double dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    return atan2(sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]), dot);
+}
+
+void normalize3(double v[3]) {
+    const double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    if (n > 0) {
+        v[0] /= n;
+        v[1] /= n;
+        v[2] /= n;
+    }
+}

@@ -1,0 +1,38 @@
+#include "drift_propagator.h"
+
+#include <math.h>
+
+Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
+                                   double tolerance) {
+    p->field = *field;
+    axis_from_angles(rho0, sigma0, p->k0);
+    p->sigma_step_start = p->sigma_step_end = sigma0;
+    return dop853_init(&p->ode, 3, 0.0, p->k0, tolerance, tolerance, DRIFT_MAX_STEP, drift_rhs, &p->field);
+}
+
+static void fill_sample(const DriftPropagator *p, const double k_raw[3], double sigma_reference, AxisSample *out) {
+    for (int i = 0; i < 3; i++) out->k[i] = k_raw[i];
+    normalize3(out->k);
+    out->rho = axis_polar_distance(out->k);
+    out->sigma = axis_azimuth_near(out->k, sigma_reference);
+    out->drift_angle = great_circle_angle(out->k, p->k0);
+}
+
+Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out) {
+    while (p->ode.t < tau) {
+        Dop853Status status = dop853_step(&p->ode, drift_rhs, &p->field);
+        if (status != DOP853_OK) return status;
+        p->sigma_step_start = p->sigma_step_end;
+        p->sigma_step_end = axis_azimuth_near(p->ode.y, p->sigma_step_start);
+    }
+    if (!p->ode.has_dense) { /* still at the initial point */
+        fill_sample(p, p->k0, p->sigma_step_end, out);
+        out->sigma = p->sigma_step_end;
+        out->drift_angle = 0.0;
+        return DOP853_OK;
+    }
+    double k[3];
+    dop853_dense(&p->ode, tau, k);
+    fill_sample(p, k, p->sigma_step_start, out);
+    return DOP853_OK;
+}

@@ -1,0 +1,33 @@
+/*
+ * Numerical propagation of the full drift model: the vector equation integrated by
+ * DOP853 with dense output, so the solution at any requested time comes from the
+ * same sequence of integrator steps, whatever the caller's time grid.
+ */
+#ifndef DRIFT_PROPAGATOR_H
+#define DRIFT_PROPAGATOR_H
+
+#include "dop853.h"
+#include "drift_field.h"
+
+typedef struct {
+    DriftField field;
+    Dop853 ode;
+    double k0[3];
+    double sigma_step_start, sigma_step_end; /* unwrapped azimuth at ode.t_old and ode.t */
+} DriftPropagator;
+
+typedef struct {
+    double k[3];        /* unit axis in the inertial frame */
+    double rho, sigma;  /* polar distance, continuous azimuth */
+    double drift_angle; /* great-circle angle from the initial axis */
+} AxisSample;
+
+/* hmax bounds the step in tau so the error estimate never spans a day unseen. */
+#define DRIFT_MAX_STEP 1.0
+
+Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
+                                   double tolerance);
+/* The axis at tau >= the last requested tau. */
+Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out);
+
+#endif

@@ -1,0 +1,672 @@
+/*
+ * Generic FMI 2.0 Co-Simulation layer: instance lifecycle, the calling-sequence
+ * state machine of the standard, logging, get/set by value reference against the
+ * generated variable table, and FMU state. It knows no model equations; a model
+ * plugs in through fmu_model.h.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "fmu_model.h"
+
+/* ---- calling-sequence state machine (FMI 2.0.4, section 4.2.4) ---------------- */
+
+typedef enum {
+    MODE_INSTANTIATED = 1 << 0,
+    MODE_INITIALIZATION = 1 << 1,
+    MODE_STEP_COMPLETE = 1 << 2,
+    MODE_STEP_IN_PROGRESS = 1 << 3,
+    MODE_STEP_FAILED = 1 << 4,
+    MODE_STEP_CANCELED = 1 << 5,
+    MODE_TERMINATED = 1 << 6,
+    MODE_ERROR = 1 << 7,
+    MODE_FATAL = 1 << 8
+} Mode;
+
+#define ALIVE (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_STEP_FAILED | \
+               MODE_STEP_CANCELED | MODE_TERMINATED | MODE_ERROR)
+#define READABLE (MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_STEP_FAILED | \
+                  MODE_STEP_CANCELED | MODE_TERMINATED | MODE_ERROR)
+
+#define ALLOWED_SetDebugLogging (ALIVE | MODE_STEP_IN_PROGRESS)
+#define ALLOWED_FreeInstance ALIVE
+#define ALLOWED_SetupExperiment MODE_INSTANTIATED
+#define ALLOWED_EnterInitializationMode MODE_INSTANTIATED
+#define ALLOWED_ExitInitializationMode MODE_INITIALIZATION
+#define ALLOWED_Terminate (MODE_STEP_COMPLETE | MODE_STEP_FAILED)
+#define ALLOWED_Reset ALIVE
+#define ALLOWED_Get READABLE
+#define ALLOWED_SetReal (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
+#define ALLOWED_SetOther (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
+#define ALLOWED_FMUstate ALIVE
+#define ALLOWED_GetDirectionalDerivative READABLE
+#define ALLOWED_SetRealInputDerivatives (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
+#define ALLOWED_GetRealOutputDerivatives (MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_STEP_CANCELED | \
+                                          MODE_TERMINATED | MODE_ERROR)
+#define ALLOWED_DoStep MODE_STEP_COMPLETE
+#define ALLOWED_CancelStep MODE_STEP_IN_PROGRESS
+#define ALLOWED_Status (MODE_STEP_COMPLETE | MODE_STEP_IN_PROGRESS | MODE_STEP_FAILED | MODE_TERMINATED)
+
+/* ---- logging ------------------------------------------------------------------ */
+
+typedef enum { LOG_ERROR, LOG_WARNING, LOG_DISCARD, LOG_MODEL, LOG_CALLS, LOG_N_CATEGORIES } LogCategory;
+
+/* Order as in ngfmu.codegen.LOG_CATEGORIES, i.e. as in modelDescription.xml. */
+static const char *const LOG_CATEGORY_NAMES[LOG_N_CATEGORIES] = {
+    "logStatusError", "logStatusWarning", "logStatusDiscard", "logModel", "logCalls"};
+
+/* ---- instance and FMU state --------------------------------------------------- */
+
+#define SNAPSHOT_MAGIC 0x4e47464d55535431ULL /* "NGFMUST1" */
+
+/* Everything fmi2GetFMUstate captures: plain data only, so copies are memcpy. */
+typedef struct {
+    unsigned long long magic;
+    char guid[40];
+    size_t size;
+    Mode mode;
+    double time, start_time, stop_time, tolerance;
+    int stop_time_defined, tolerance_defined;
+    int initial_outputs_stale; /* parameters changed since the outputs were computed */
+    ModelValues values;
+    ModelState model;
+} Snapshot;
+
+typedef struct {
+    char *instance_name;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment environment;
+    int log_enabled[LOG_N_CATEGORIES];
+    ModelEnv model_env;
+    Snapshot s;
+} Instance;
+
+static void log_message(const Instance *inst, LogCategory category, fmi2Status status,
+                        const char *format, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+
+static void log_message(const Instance *inst, LogCategory category, fmi2Status status,
+                        const char *format, ...) {
+    if (!inst || !inst->logger || !inst->log_enabled[category]) return;
+    char text[1024];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(text, sizeof text, format, args);
+    va_end(args);
+    /* The logger expands '#<type><vr>#' references, so a literal '#' is written '##'. */
+    char escaped[2 * sizeof text];
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '#') escaped[j++] = '#';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    inst->logger(inst->environment, inst->instance_name, status, LOG_CATEGORY_NAMES[category], "%s",
+                 escaped);
+}
+
+/* Every fmi2Error leaves the instance in the error state, as the standard defines. */
+static fmi2Status fail(Instance *inst, const char *function, const char *format, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+static fmi2Status fail(Instance *inst, const char *function, const char *format, ...) {
+    char reason[768];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(reason, sizeof reason, format, args);
+    va_end(args);
+    log_message(inst, LOG_ERROR, fmi2Error, "%s: %s", function, reason);
+    inst->s.mode = MODE_ERROR;
+    return fmi2Error;
+}
+
+static const char *mode_name(Mode mode) {
+    switch (mode) {
+    case MODE_INSTANTIATED: return "Instantiated";
+    case MODE_INITIALIZATION: return "Initialization Mode";
+    case MODE_STEP_COMPLETE: return "Step Complete";
+    case MODE_STEP_IN_PROGRESS: return "Step In Progress";
+    case MODE_STEP_FAILED: return "Step Failed";
+    case MODE_STEP_CANCELED: return "Step Canceled";
+    case MODE_TERMINATED: return "Terminated";
+    case MODE_ERROR: return "Error";
+    case MODE_FATAL: return "Fatal";
+    }
+    return "unknown";
+}
+
+/* Returns nonzero when the call is legal now; otherwise logs and enters the error state. */
+static int allowed(Instance *inst, const char *function, int modes) {
+    if (!inst) return 0;
+    if (inst->s.mode & modes) {
+        log_message(inst, LOG_CALLS, fmi2OK, "%s", function);
+        return 1;
+    }
+    if (inst->s.mode == MODE_FATAL) return 0;
+    fail(inst, function, "illegal call sequence: not allowed in state %s", mode_name(inst->s.mode));
+    return 0;
+}
+
+#define ENTER(function, modes)                                                     \
+    Instance *inst = (Instance *)c;                                                \
+    if (!allowed(inst, "fmi2" #function, (modes))) return fmi2Error
+
+static void model_log(const ModelEnv *env, ModelLogLevel level, const char *message) {
+    const Instance *inst = (const Instance *)env->instance;
+    switch (level) {
+    case MODEL_LOG_ERROR: log_message(inst, LOG_ERROR, fmi2Error, "%s", message); break;
+    case MODEL_LOG_WARNING: log_message(inst, LOG_WARNING, fmi2Warning, "%s", message); break;
+    case MODEL_LOG_INFO: log_message(inst, LOG_MODEL, fmi2OK, "%s", message); break;
+    }
+}
+
+static fmi2Status from_model(Instance *inst, ModelStatus status) {
+    if (status == MODEL_OK) return fmi2OK;
+    if (status == MODEL_WARNING) return fmi2Warning;
+    inst->s.mode = MODE_ERROR;
+    return fmi2Error;
+}
+
+static void set_start_values(Snapshot *s) {
+    memset(s, 0, sizeof *s);
+    s->magic = SNAPSHOT_MAGIC;
+    strncpy(s->guid, MODEL_GUID, sizeof s->guid - 1);
+    s->size = sizeof *s;
+    s->mode = MODE_INSTANTIATED;
+    s->initial_outputs_stale = 1;
+    for (int vr = 0; vr < MODEL_N_VARIABLES; vr++) {
+        const VariableInfo *v = &model_variables[vr];
+        if (!v->has_start) continue;
+        switch (v->type) {
+        case VT_REAL: s->values.real[v->slot] = v->start; break;
+        case VT_INTEGER: s->values.integer[v->slot] = (int)v->start; break;
+        case VT_BOOLEAN: s->values.boolean[v->slot] = v->start != 0.0; break;
+        }
+    }
+}
+
+/* ---- inquiry and lifecycle ---------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    ENTER(SetDebugLogging, ALLOWED_SetDebugLogging);
+    if (nCategories == 0) {
+        for (int k = 0; k < LOG_N_CATEGORIES; k++) inst->log_enabled[k] = loggingOn != fmi2False;
+        return fmi2OK;
+    }
+    if (!categories) return fail(inst, "fmi2SetDebugLogging", "categories is NULL but nCategories = %zu", nCategories);
+    for (size_t i = 0; i < nCategories; i++) {
+        int found = -1;
+        for (int k = 0; k < LOG_N_CATEGORIES; k++)
+            if (categories[i] && strcmp(categories[i], LOG_CATEGORY_NAMES[k]) == 0) found = k;
+        if (found < 0)
+            return fail(inst, "fmi2SetDebugLogging", "unknown log category \"%s\" (declared: logStatusError, "
+                        "logStatusWarning, logStatusDiscard, logModel, logCalls)",
+                        categories[i] ? categories[i] : "(null)");
+    }
+    for (size_t i = 0; i < nCategories; i++)
+        for (int k = 0; k < LOG_N_CATEGORIES; k++)
+            if (strcmp(categories[i], LOG_CATEGORY_NAMES[k]) == 0) inst->log_enabled[k] = loggingOn != fmi2False;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation; /* the models need no resources */
+    (void)visible;
+    Instance probe; /* logs a refusal through the importer's logger before any allocation */
+    memset(&probe, 0, sizeof probe);
+    probe.instance_name = (char *)(instanceName ? instanceName : "");
+    probe.logger = functions ? functions->logger : NULL;
+    probe.environment = functions ? functions->componentEnvironment : NULL;
+    probe.log_enabled[LOG_ERROR] = 1;
+    if (!functions) return NULL;
+    if (!instanceName || !instanceName[0]) {
+        log_message(&probe, LOG_ERROR, fmi2Error, "fmi2Instantiate: instanceName is missing or empty");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        log_message(&probe, LOG_ERROR, fmi2Error,
+                    "fmi2Instantiate: %s supports Co-Simulation only (fmuType = %d)", MODEL_IDENTIFIER_STRING,
+                    (int)fmuType);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        log_message(&probe, LOG_ERROR, fmi2Error,
+                    "fmi2Instantiate: GUID \"%s\" does not match this binary's GUID \"%s\"",
+                    fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        return NULL;
+    }
+    Instance *inst = calloc(1, sizeof *inst);
+    char *name = inst ? malloc(strlen(instanceName) + 1) : NULL;
+    if (!name) {
+        free(inst);
+        log_message(&probe, LOG_ERROR, fmi2Error, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    strcpy(name, instanceName);
+    inst->instance_name = name;
+    inst->logger = functions->logger;
+    inst->environment = functions->componentEnvironment;
+    inst->log_enabled[LOG_ERROR] = inst->log_enabled[LOG_WARNING] = inst->log_enabled[LOG_DISCARD] = 1;
+    inst->log_enabled[LOG_MODEL] = inst->log_enabled[LOG_CALLS] = loggingOn != fmi2False;
+    inst->model_env.log = model_log;
+    inst->model_env.instance = inst;
+    set_start_values(&inst->s);
+    log_message(inst, LOG_CALLS, fmi2OK, "fmi2Instantiate: %s (GUID %s)", MODEL_IDENTIFIER_STRING, MODEL_GUID);
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *inst = (Instance *)c;
+    if (!inst) return;
+    if (!(inst->s.mode & (ALLOWED_FreeInstance | MODE_FATAL)))
+        log_message(inst, LOG_ERROR, fmi2Error, "fmi2FreeInstance: illegal call sequence: not allowed in state %s",
+                    mode_name(inst->s.mode));
+    free(inst->instance_name);
+    free(inst);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    ENTER(SetupExperiment, ALLOWED_SetupExperiment);
+    if (!isfinite(startTime)) return fail(inst, "fmi2SetupExperiment", "startTime = %g is not finite", startTime);
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
+        return fail(inst, "fmi2SetupExperiment", "stopTime = %.17g must be finite and >= startTime = %.17g",
+                    stopTime, startTime);
+    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0))
+        return fail(inst, "fmi2SetupExperiment", "tolerance = %g must be finite and > 0", tolerance);
+    inst->s.start_time = inst->s.time = startTime;
+    inst->s.stop_time_defined = stopTimeDefined != fmi2False;
+    inst->s.stop_time = stopTimeDefined ? stopTime : 0.0;
+    inst->s.tolerance_defined = toleranceDefined != fmi2False;
+    inst->s.tolerance = toleranceDefined ? tolerance : 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    ENTER(EnterInitializationMode, ALLOWED_EnterInitializationMode);
+    inst->s.mode = MODE_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    ENTER(ExitInitializationMode, ALLOWED_ExitInitializationMode);
+    ModelStatus status = model_initialize(&inst->s.model, &inst->s.values, inst->s.start_time,
+                                          inst->s.tolerance_defined, inst->s.tolerance, &inst->model_env);
+    if (status == MODEL_ERROR) return from_model(inst, status);
+    inst->s.initial_outputs_stale = 0;
+    inst->s.mode = MODE_STEP_COMPLETE;
+    return from_model(inst, status);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    ENTER(Terminate, ALLOWED_Terminate);
+    inst->s.mode = MODE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    ENTER(Reset, ALLOWED_Reset);
+    set_start_values(&inst->s);
+    return fmi2OK;
+}
+
+/* ---- getters and setters -------------------------------------------------------- */
+
+static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean"};
+
+static const VariableInfo *lookup(Instance *inst, const char *function, fmi2ValueReference vr,
+                                  VariableType type) {
+    if (vr >= MODEL_N_VARIABLES) {
+        fail(inst, function, "unknown value reference %u (%s has %d variables)", (unsigned)vr,
+             MODEL_IDENTIFIER_STRING, MODEL_N_VARIABLES);
+        return NULL;
+    }
+    const VariableInfo *v = &model_variables[vr];
+    if (v->type != type) {
+        fail(inst, function, "value reference %u is %s, a %s variable", (unsigned)vr, v->name, TYPE_NAMES[v->type]);
+        return NULL;
+    }
+    return v;
+}
+
+static int arrays_present(Instance *inst, const char *function, size_t nvr, const void *vr, const void *value) {
+    if (nvr > 0 && (!vr || !value)) {
+        fail(inst, function, "%s is NULL but nvr = %zu", vr ? "value[]" : "vr[]", nvr);
+        return 0;
+    }
+    return 1;
+}
+
+/* In Initialization Mode the outputs follow the parameters set so far. */
+static fmi2Status refresh_initial_outputs(Instance *inst) {
+    if (inst->s.mode != MODE_INITIALIZATION || !inst->s.initial_outputs_stale) return fmi2OK;
+    ModelStatus status = model_initial_outputs(&inst->s.values, &inst->model_env);
+    if (status == MODEL_ERROR) return from_model(inst, status);
+    inst->s.initial_outputs_stale = 0;
+    return fmi2OK;
+}
+
+#define GET_VALUES(function, vtype, array, convert)                                   \
+    if (!arrays_present(inst, function, nvr, vr, value)) return fmi2Error;           \
+    if (nvr > 0 && refresh_initial_outputs(inst) == fmi2Error) return fmi2Error;    \
+    for (size_t i = 0; i < nvr; i++) {                                               \
+        const VariableInfo *v = lookup(inst, function, vr[i], vtype);                \
+        if (!v) return fmi2Error;                                                    \
+        value[i] = convert(inst->s.values.array[v->slot]);                           \
+    }                                                                                \
+    return fmi2OK
+
+#define AS_IS(x) (x)
+#define AS_BOOLEAN(x) ((x) ? fmi2True : fmi2False)
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    ENTER(GetReal, ALLOWED_Get);
+    inst->s.values.real[R_time] = inst->s.time; /* the independent variable */
+    GET_VALUES("fmi2GetReal", VT_REAL, real, AS_IS);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    ENTER(GetInteger, ALLOWED_Get);
+    GET_VALUES("fmi2GetInteger", VT_INTEGER, integer, AS_IS);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    ENTER(GetBoolean, ALLOWED_Get);
+    GET_VALUES("fmi2GetBoolean", VT_BOOLEAN, boolean, AS_BOOLEAN);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    ENTER(GetString, ALLOWED_Get);
+    if (!arrays_present(inst, "fmi2GetString", nvr, vr, value)) return fmi2Error;
+    if (nvr > 0)
+        return fail(inst, "fmi2GetString", "unknown value reference %u (%s has no String variables)",
+                    (unsigned)vr[0], MODEL_IDENTIFIER_STRING);
+    return fmi2OK;
+}
+
+/* Whether the standard lets this variable be set in the current mode. */
+static int settable_now(const VariableInfo *v, Mode mode) {
+    if (v->causality == CAUSALITY_INPUT) return 1;
+    if (v->causality != CAUSALITY_PARAMETER || v->variability == VARIABILITY_CONSTANT) return 0;
+    if (mode & (MODE_INSTANTIATED | MODE_INITIALIZATION)) return 1;
+    return v->variability == VARIABILITY_TUNABLE;
+}
+
+static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output", "independent"};
+
+static int check_settable(Instance *inst, const char *function, const VariableInfo *v) {
+    if (settable_now(v, inst->s.mode)) return 1;
+    if (v->causality == CAUSALITY_PARAMETER)
+        fail(inst, function, "%s is a fixed parameter and cannot be set in state %s", v->name,
+             mode_name(inst->s.mode));
+    else
+        fail(inst, function, "%s has causality %s and cannot be set", v->name, CAUSALITY_NAMES[v->causality]);
+    return 0;
+}
+
+static void format_range(const VariableInfo *v, char *text, size_t size) {
+    if (v->positive) {
+        snprintf(text, size, "(0, +inf)");
+    } else if (v->type == VT_REAL) {
+        char lo[32] = "-inf", hi[32] = "+inf";
+        if (v->has_min) snprintf(lo, sizeof lo, "%.17g", v->min);
+        if (v->has_max) snprintf(hi, sizeof hi, "%.17g", v->max);
+        snprintf(text, size, "[%s, %s]", lo, hi);
+    } else {
+        snprintf(text, size, "[%.0f, %.0f]", v->has_min ? v->min : -2147483648.0,
+                 v->has_max ? v->max : 2147483647.0);
+    }
+}
+
+static int in_range(const VariableInfo *v, double x) {
+    if (v->type == VT_REAL && !isfinite(x)) return 0;
+    if (v->positive && !(x > 0)) return 0;
+    if (v->has_min && x < v->min) return 0;
+    if (v->has_max && x > v->max) return 0;
+    return 1;
+}
+
+static int check_value(Instance *inst, const char *function, const VariableInfo *v, double x) {
+    if (in_range(v, x)) return 1;
+    char range[96];
+    format_range(v, range, sizeof range);
+    if (v->type == VT_REAL)
+        fail(inst, function, "%s = %.17g%s%s is %s; valid range %s%s%s", v->name, x, v->unit[0] ? " " : "",
+             v->unit, isfinite(x) ? "out of range" : "not finite", range, v->unit[0] ? " " : "", v->unit);
+    else
+        fail(inst, function, "%s = %.0f is out of range; valid range %s", v->name, x, range);
+    return 0;
+}
+
+/* All values are checked before any is stored, so a rejected call changes nothing. */
+#define SET_VALUES(function, vtype, array, convert)                                  \
+    if (!arrays_present(inst, function, nvr, vr, value)) return fmi2Error;          \
+    for (size_t i = 0; i < nvr; i++) {                                              \
+        const VariableInfo *v = lookup(inst, function, vr[i], vtype);               \
+        if (!v || !check_settable(inst, function, v) ||                             \
+            !check_value(inst, function, v, (double)convert(value[i])))             \
+            return fmi2Error;                                                       \
+    }                                                                               \
+    for (size_t i = 0; i < nvr; i++)                                                \
+        inst->s.values.array[model_variables[vr[i]].slot] = convert(value[i]);     \
+    if (nvr > 0) inst->s.initial_outputs_stale = 1;                                 \
+    if (nvr > 0 && inst->s.mode == MODE_STEP_COMPLETE)                              \
+        return from_model(inst, model_update_outputs(&inst->s.model, &inst->s.values, &inst->model_env)); \
+    return fmi2OK
+
+#define AS_INT_BOOLEAN(x) ((x) != fmi2False)
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    ENTER(SetReal, ALLOWED_SetReal);
+    SET_VALUES("fmi2SetReal", VT_REAL, real, AS_IS);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    ENTER(SetInteger, ALLOWED_SetOther);
+    SET_VALUES("fmi2SetInteger", VT_INTEGER, integer, AS_IS);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    ENTER(SetBoolean, ALLOWED_SetOther);
+    SET_VALUES("fmi2SetBoolean", VT_BOOLEAN, boolean, AS_INT_BOOLEAN);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    ENTER(SetString, ALLOWED_SetOther);
+    if (!arrays_present(inst, "fmi2SetString", nvr, vr, value)) return fmi2Error;
+    if (nvr > 0)
+        return fail(inst, "fmi2SetString", "unknown value reference %u (%s has no String variables)",
+                    (unsigned)vr[0], MODEL_IDENTIFIER_STRING);
+    return fmi2OK;
+}
+
+/* ---- FMU state ---------------------------------------------------------------- */
+
+static int valid_snapshot(const Snapshot *s) {
+    return s->magic == SNAPSHOT_MAGIC && s->size == sizeof *s && strcmp(s->guid, MODEL_GUID) == 0;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER(GetFMUstate, ALLOWED_FMUstate);
+    if (!FMUstate) return fail(inst, "fmi2GetFMUstate", "FMUstate is NULL");
+    Snapshot *copy = *FMUstate ? (Snapshot *)*FMUstate : calloc(1, sizeof *copy);
+    if (!copy) return fail(inst, "fmi2GetFMUstate", "out of memory");
+    if (*FMUstate && !valid_snapshot(copy))
+        return fail(inst, "fmi2GetFMUstate", "*FMUstate is neither NULL nor a state of %s", MODEL_IDENTIFIER_STRING);
+    memcpy(copy, &inst->s, sizeof *copy);
+    *FMUstate = copy;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    ENTER(SetFMUstate, ALLOWED_FMUstate);
+    if (!FMUstate) return fail(inst, "fmi2SetFMUstate", "FMUstate is NULL");
+    if (!valid_snapshot((const Snapshot *)FMUstate))
+        return fail(inst, "fmi2SetFMUstate", "FMUstate is not a state of %s", MODEL_IDENTIFIER_STRING);
+    memcpy(&inst->s, FMUstate, sizeof inst->s);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER(FreeFMUstate, ALLOWED_FMUstate);
+    if (!FMUstate || !*FMUstate) return fmi2OK;
+    free(*FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    ENTER(SerializedFMUstateSize, ALLOWED_FMUstate);
+    if (!size) return fail(inst, "fmi2SerializedFMUstateSize", "size is NULL");
+    if (!FMUstate || !valid_snapshot((const Snapshot *)FMUstate))
+        return fail(inst, "fmi2SerializedFMUstateSize", "FMUstate is not a state of %s", MODEL_IDENTIFIER_STRING);
+    *size = sizeof(Snapshot);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    ENTER(SerializeFMUstate, ALLOWED_FMUstate);
+    if (!FMUstate || !valid_snapshot((const Snapshot *)FMUstate))
+        return fail(inst, "fmi2SerializeFMUstate", "FMUstate is not a state of %s", MODEL_IDENTIFIER_STRING);
+    if (!serializedState) return fail(inst, "fmi2SerializeFMUstate", "serializedState is NULL");
+    if (size < sizeof(Snapshot))
+        return fail(inst, "fmi2SerializeFMUstate", "size = %zu is smaller than the %zu bytes needed", size,
+                    sizeof(Snapshot));
+    memcpy(serializedState, FMUstate, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    ENTER(DeSerializeFMUstate, ALLOWED_FMUstate);
+    if (!serializedState || !FMUstate) return fail(inst, "fmi2DeSerializeFMUstate", "a pointer argument is NULL");
+    Snapshot incoming;
+    if (size != sizeof incoming)
+        return fail(inst, "fmi2DeSerializeFMUstate", "size = %zu, but a state of %s has %zu bytes", size,
+                    MODEL_IDENTIFIER_STRING, sizeof incoming);
+    memcpy(&incoming, serializedState, sizeof incoming);
+    incoming.guid[sizeof incoming.guid - 1] = '\0';
+    if (!valid_snapshot(&incoming))
+        return fail(inst, "fmi2DeSerializeFMUstate", "the bytes are not a serialized state of %s (GUID %s)",
+                    MODEL_IDENTIFIER_STRING, MODEL_GUID);
+    Snapshot *copy = *FMUstate ? (Snapshot *)*FMUstate : calloc(1, sizeof *copy);
+    if (!copy) return fail(inst, "fmi2DeSerializeFMUstate", "out of memory");
+    memcpy(copy, &incoming, sizeof *copy);
+    *FMUstate = copy;
+    return fmi2OK;
+}
+
+/* ---- not provided (declared so in modelDescription.xml) ------------------------- */
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    ENTER(GetDirectionalDerivative, ALLOWED_GetDirectionalDerivative);
+    return fail(inst, "fmi2GetDirectionalDerivative", "not provided (providesDirectionalDerivative = false)");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr, (void)order, (void)value;
+    ENTER(SetRealInputDerivatives, ALLOWED_SetRealInputDerivatives);
+    if (nvr == 0) return fmi2OK;
+    return fail(inst, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs = false)");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr, (void)order, (void)value;
+    ENTER(GetRealOutputDerivatives, ALLOWED_GetRealOutputDerivatives);
+    if (nvr == 0) return fmi2OK;
+    return fail(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder = 0)");
+}
+
+/* ---- stepping ----------------------------------------------------------------- */
+
+/* Masters compute t + h in floating point; accept their rounding, nothing more. */
+static double time_slack(double t) { return 64 * 2.220446049250313e-16 * (fabs(t) > 1 ? fabs(t) : 1); }
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    ENTER(DoStep, ALLOWED_DoStep);
+    const double t = currentCommunicationPoint, h = communicationStepSize;
+    if (!(isfinite(h) && h > 0))
+        return fail(inst, "fmi2DoStep", "communicationStepSize = %g must be finite and > 0", h);
+    if (!isfinite(t) || fabs(t - inst->s.time) > time_slack(inst->s.time))
+        return fail(inst, "fmi2DoStep", "currentCommunicationPoint = %.17g is not the current time %.17g "
+                    "(the previous communication point plus its step)", t, inst->s.time);
+    const double t_end = inst->s.time + h;
+    if (!isfinite(t_end))
+        return fail(inst, "fmi2DoStep", "the step ends at a non-finite time");
+    if (inst->s.stop_time_defined && t_end > inst->s.stop_time + time_slack(inst->s.stop_time))
+        return fail(inst, "fmi2DoStep", "the step from %.17g by %.17g ends past stopTime = %.17g", t, h,
+                    inst->s.stop_time);
+    ModelStatus status = model_do_step(&inst->s.model, &inst->s.values, t_end, &inst->model_env);
+    if (status == MODEL_ERROR) return from_model(inst, status);
+    inst->s.time = t_end;
+    return from_model(inst, status);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    ENTER(CancelStep, ALLOWED_CancelStep);
+    return fmi2OK; /* unreachable: steps complete synchronously, never fmi2Pending */
+}
+
+static fmi2Status no_status(Instance *inst, const char *function, int kind) {
+    log_message(inst, LOG_DISCARD, fmi2Discard, "%s: status kind %d is not available (%s runs synchronously)",
+                function, kind, MODEL_IDENTIFIER_STRING);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    ENTER(GetStatus, ALLOWED_Status);
+    (void)value;
+    return no_status(inst, "fmi2GetStatus", (int)s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    ENTER(GetRealStatus, ALLOWED_Status);
+    if (s != fmi2LastSuccessfulTime) return no_status(inst, "fmi2GetRealStatus", (int)s);
+    if (!value) return fail(inst, "fmi2GetRealStatus", "value is NULL");
+    *value = inst->s.time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    ENTER(GetIntegerStatus, ALLOWED_Status);
+    (void)value;
+    return no_status(inst, "fmi2GetIntegerStatus", (int)s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    ENTER(GetBooleanStatus, ALLOWED_Status);
+    if (s != fmi2Terminated) return no_status(inst, "fmi2GetBooleanStatus", (int)s);
+    if (!value) return fail(inst, "fmi2GetBooleanStatus", "value is NULL");
+    *value = fmi2False; /* the model never asks to end the simulation */
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    ENTER(GetStringStatus, ALLOWED_Status);
+    (void)value;
+    return no_status(inst, "fmi2GetStringStatus", (int)s);
+}

@@ -1,0 +1,67 @@
+/*
+ * The contract between the generic FMI 2.0 Co-Simulation layer (fmi2_cosim.c) and
+ * one model. The layer owns the variable values, the calling-sequence state
+ * machine, logging and FMU state; a model supplies a plain-data ModelState (in its
+ * own "model.h") and the four functions below. Nothing here uses FMI types, so a
+ * model never sees FMI.
+ */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+
+#include <stddef.h>
+
+typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN } VariableType;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_INDEPENDENT } Causality;
+typedef enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE,
+               VARIABILITY_CONTINUOUS } Variability;
+
+/* One row of the generated variable table (model_variables.c), indexed by value reference. */
+typedef struct {
+    const char *name;
+    const char *unit;       /* "" when dimensionless */
+    VariableType type;
+    Causality causality;
+    Variability variability;
+    int slot;               /* index into the value array of its type */
+    int has_start, has_min, has_max, positive;
+    double start, min, max; /* integers and booleans are stored exactly as doubles */
+} VariableInfo;
+
+#include "model_variables.h" /* generated: sizes, value references, slots, GUID */
+
+#define ARRAY_SIZE_OR_ONE(n) ((n) > 0 ? (n) : 1)
+
+typedef struct {
+    double real[ARRAY_SIZE_OR_ONE(MODEL_N_REAL)];
+    int integer[ARRAY_SIZE_OR_ONE(MODEL_N_INTEGER)];
+    int boolean[ARRAY_SIZE_OR_ONE(MODEL_N_BOOLEAN)];
+} ModelValues;
+
+typedef enum { MODEL_OK = 0, MODEL_WARNING = 1, MODEL_ERROR = 3 } ModelStatus;
+typedef enum { MODEL_LOG_INFO, MODEL_LOG_WARNING, MODEL_LOG_ERROR } ModelLogLevel;
+
+/* How a model reports: the layer routes the text to the importer's logger. */
+typedef struct ModelEnv {
+    void (*log)(const struct ModelEnv *env, ModelLogLevel level, const char *message);
+    void *instance;
+} ModelEnv;
+
+#include "model.h" /* the model's plain-data ModelState */
+
+/* Outputs at the start time from the parameters, for reads in Initialization Mode. */
+ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env);
+
+/* Checks relations between parameters and prepares the state at start_time.
+ * tolerance_defined/tolerance come from fmi2SetupExperiment. */
+ModelStatus model_initialize(ModelState *state, ModelValues *values, double start_time,
+                             int tolerance_defined, double tolerance, const ModelEnv *env);
+
+/* Advances from the current communication point to t_end (> the current one) and
+ * writes the outputs at t_end. Inputs have been set in values before the call. */
+ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end,
+                          const ModelEnv *env);
+
+/* Refreshes outputs that depend on inputs set after the last step (direct feedthrough). */
+ModelStatus model_update_outputs(ModelState *state, ModelValues *values, const ModelEnv *env);
+
+#endif

@@ -1,0 +1,13 @@
+/* NGDrift: the gyro's full drift model. The state the FMI layer saves and restores. */
+#ifndef MODEL_H
+#define MODEL_H
+
+#include "drift_propagator.h"
+
+typedef struct {
+    DriftPropagator propagator;
+    double earth_rate; /* rad/s */
+    double start_time; /* s */
+} ModelState;
+
+#endif

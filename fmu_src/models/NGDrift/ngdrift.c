@@ -1,0 +1,82 @@
+/* NGDrift: binds the drift propagator to the variables of the FMU. */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmu_model.h"
+
+static void write_outputs(ModelValues *v, const AxisSample *a) {
+    v->real[R_k_x] = a->k[0];
+    v->real[R_k_y] = a->k[1];
+    v->real[R_k_z] = a->k[2];
+    v->real[R_mu] = a->k[2];
+    v->real[R_rho] = a->rho;
+    v->real[R_sigma] = a->sigma;
+    v->real[R_drift_angle] = a->drift_angle;
+}
+
+static void field_from_values(const ModelValues *v, DriftField *field) {
+    drift_field_init(field, v->real[R_m11], v->real[R_m12], v->real[R_m21], v->real[R_m22], v->real[R_latitude]);
+}
+
+ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env) {
+    (void)env;
+    AxisSample a;
+    axis_from_angles(values->real[R_rho0], values->real[R_sigma0], a.k);
+    a.rho = values->real[R_rho0];
+    a.sigma = values->real[R_sigma0];
+    a.drift_angle = 0.0;
+    write_outputs(values, &a);
+    return MODEL_OK;
+}
+
+/* The tolerance the integrator can honour in double precision. */
+#define TOLERANCE_FLOOR 1e-15
+
+ModelStatus model_initialize(ModelState *state, ModelValues *values, double start_time, int tolerance_defined,
+                             double tolerance, const ModelEnv *env) {
+    ModelStatus result = MODEL_OK;
+    double tol = tolerance_defined ? tolerance : values->real[R_tolerance];
+    if (tol < TOLERANCE_FLOOR) {
+        char text[160];
+        snprintf(text, sizeof text, "fmi2ExitInitializationMode: tolerance %g is below %g; using %g", tol,
+                 TOLERANCE_FLOOR, TOLERANCE_FLOOR);
+        env->log(env, MODEL_LOG_WARNING, text);
+        tol = TOLERANCE_FLOOR;
+        result = MODEL_WARNING;
+    }
+    state->earth_rate = values->real[R_earth_rate];
+    state->start_time = start_time;
+    DriftField field;
+    field_from_values(values, &field);
+    Dop853Status status = drift_propagator_init(&state->propagator, &field, values->real[R_rho0],
+                                                values->real[R_sigma0], tol);
+    if (status != DOP853_OK) {
+        char text[160];
+        snprintf(text, sizeof text, "fmi2ExitInitializationMode: integrator setup failed: %s",
+                 dop853_status_message(status));
+        env->log(env, MODEL_LOG_ERROR, text);
+        return MODEL_ERROR;
+    }
+    model_initial_outputs(values, env);
+    return result;
+}
+
+ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, const ModelEnv *env) {
+    const double tau = state->earth_rate * (t_end - state->start_time);
+    AxisSample a;
+    Dop853Status status = drift_propagator_sample(&state->propagator, tau, &a);
+    if (status != DOP853_OK) {
+        char text[200];
+        snprintf(text, sizeof text, "fmi2DoStep: integration to t = %.17g s failed at tau = %.17g: %s", t_end,
+                 state->propagator.ode.t, dop853_status_message(status));
+        env->log(env, MODEL_LOG_ERROR, text);
+        return MODEL_ERROR;
+    }
+    write_outputs(values, &a);
+    return MODEL_OK;
+}
+
+ModelStatus model_update_outputs(ModelState *state, ModelValues *values, const ModelEnv *env) {
+    (void)state, (void)values, (void)env; /* no inputs, nothing depends on them */
+    return MODEL_OK;
+}

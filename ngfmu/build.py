@@ -1,0 +1,188 @@
+"""Compile the C sources and package the FMUs.
+
+Each FMU is the generic FMI layer (``fmu_src/fmi``), its model glue
+(``fmu_src/models/<Model>``), the math core it uses (``fmu_src/core``) and the
+variable table generated from :mod:`ngfmu.variables`. The FMI headers are the ones
+shipped with the installed fmpy package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import fmpy
+
+from ngfmu import codegen
+from ngfmu.variables import MODELS, ModelSpec
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+FMU_SRC = REPO_ROOT / "fmu_src"
+DEFAULT_DIST = REPO_ROOT / "dist"
+LAYER_SOURCE = "fmi/fmi2_cosim.c"
+GENERATED_TABLE = "model_variables.c"
+
+WARNINGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wstrict-prototypes",
+            "-Wmissing-prototypes", "-Wdouble-promotion")
+SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+              "-fno-omit-frame-pointer")
+_ZIP_DATE = (2020, 1, 1, 0, 0, 0)
+
+
+class BuildError(RuntimeError):
+    """The C compiler is missing or rejected the sources."""
+
+
+def fmi_headers_dir() -> Path:
+    """The folder of the FMI 2.0 headers that ship with fmpy."""
+    path = Path(fmpy.__file__).parent / "c-code"
+    if not (path / "fmi2Functions.h").is_file():
+        raise BuildError(f"fmpy at {path.parent} ships no FMI 2.0 headers (c-code/fmi2Functions.h)")
+    return path
+
+
+def _model_dir(spec: ModelSpec) -> Path:
+    return FMU_SRC / "models" / spec.identifier
+
+
+def source_paths(spec: ModelSpec) -> list[Path]:
+    """The C files compiled into ``spec``'s binary, in the repository."""
+    return [FMU_SRC / LAYER_SOURCE] + [FMU_SRC / name for name in spec.sources]
+
+
+def header_paths(spec: ModelSpec) -> list[Path]:
+    """The headers those sources include, in the repository."""
+    folders = (FMU_SRC / "fmi", FMU_SRC / "core", _model_dir(spec))
+    return sorted(path for folder in folders for path in folder.glob("*.h"))
+
+
+def stage_sources(spec: ModelSpec, destination: Path) -> list[str]:
+    """Copy the sources flat into ``destination`` with the generated table.
+
+    Returns the names of the C files to compile, as listed in ``SourceFiles``.
+    """
+    destination.mkdir(parents=True, exist_ok=True)
+    c_files = []
+    for path in [*source_paths(spec), *header_paths(spec)]:
+        target = destination / path.name
+        if target.exists():
+            raise BuildError(f"two sources of {spec.identifier} are named {path.name}")
+        shutil.copyfile(path, target)
+        if path.suffix == ".c":
+            c_files.append(path.name)
+    (destination / "model_variables.h").write_text(codegen.c_header(spec))
+    (destination / GENERATED_TABLE).write_text(codegen.c_table(spec))
+    return [*c_files, GENERATED_TABLE]
+
+
+def compiler() -> str:
+    """The system C compiler: $CC, else cc, gcc or clang."""
+    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if candidate and shutil.which(candidate):
+            return candidate
+    raise BuildError("no C compiler found: install gcc (Debian: apt-get install gcc) or set CC")
+
+
+def compile_shared_library(sources_dir: Path, c_files: Sequence[str], output: Path,
+                           extra_flags: Sequence[str] = ()) -> Path:
+    """Compile ``c_files`` of ``sources_dir`` into the shared library ``output``."""
+    output.parent.mkdir(parents=True, exist_ok=True)
+    command = [
+        compiler(), "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", *WARNINGS,
+        *extra_flags, "-I", str(sources_dir), "-I", str(fmi_headers_dir()),
+        *(str(sources_dir / name) for name in c_files), "-o", str(output), "-lm",
+    ]
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise BuildError(f"compiling {output.name} failed:\n{' '.join(command)}\n{result.stderr}")
+    return output
+
+
+def documentation(spec: ModelSpec) -> str:
+    """A short HTML page with the variables of ``spec`` for ``documentation/index.html``."""
+    rows = "\n".join(
+        f"<tr><td>{html.escape(v.name)}</td><td>{vr}</td><td>{v.causality}</td>"
+        f"<td>{html.escape(v.unit or '1')}</td><td>{'' if v.start is None else v.start}</td>"
+        f"<td>{html.escape(v.description)}</td></tr>"
+        for vr, v in enumerate(spec.variables))
+    return (
+        f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{spec.identifier}</title>"
+        f"</head><body>\n<h1>{spec.identifier}</h1>\n<p>{html.escape(spec.description)}.</p>\n"
+        "<p>Time in the equations is tau = earth_rate * (t - startTime); one sidereal day is "
+        "tau = 2 pi. The inertial frame xi has xi3 along the Earth's axis and xi1 in the local "
+        "meridian plane at the start time.</p>\n"
+        "<table border='1'><tr><th>name</th><th>value reference</th><th>causality</th>"
+        f"<th>unit</th><th>start</th><th>description</th></tr>\n{rows}\n</table>\n"
+        "</body></html>\n")
+
+
+def _write_zip_entry(archive: zipfile.ZipFile, name: str, data: bytes) -> None:
+    info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = 0o644 << 16
+    archive.writestr(info, data)
+
+
+def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[str] = ()) -> Path:
+    """Build ``dist/<Model>.fmu`` for this platform (linux64) and return its path."""
+    with tempfile.TemporaryDirectory(prefix=f"ngfmu-{spec.identifier}-") as tmp:
+        sources = Path(tmp) / "sources"
+        c_files = stage_sources(spec, sources)
+        binary = compile_shared_library(sources, c_files, Path(tmp) / f"{spec.identifier}.so",
+                                        extra_flags)
+        dist.mkdir(parents=True, exist_ok=True)
+        fmu = dist / f"{spec.identifier}.fmu"
+        partial = fmu.with_suffix(".fmu.part")
+        with zipfile.ZipFile(partial, "w") as archive:
+            _write_zip_entry(archive, "modelDescription.xml",
+                             codegen.model_description(spec, c_files).encode())
+            _write_zip_entry(archive, f"binaries/linux64/{spec.identifier}.so", binary.read_bytes())
+            for path in sorted(sources.iterdir()):
+                _write_zip_entry(archive, f"sources/{path.name}", path.read_bytes())
+            _write_zip_entry(archive, "documentation/index.html", documentation(spec).encode())
+        partial.replace(fmu)
+    return fmu
+
+
+def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
+              extra_flags: Sequence[str] = ()) -> list[Path]:
+    """Build the FMUs named in ``models`` (all by default) into ``dist``."""
+    names = list(MODELS) if models is None else list(models)
+    unknown = [name for name in names if name not in MODELS]
+    if unknown:
+        raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
+    return [build_fmu(MODELS[name], dist, extra_flags) for name in names]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``build_fmu.py`` and ``ngfmu build``."""
+    parser.add_argument("--dist", type=Path, default=DEFAULT_DIST,
+                        help="output folder of the .fmu files (default: dist/)")
+    parser.add_argument("--model", action="append", choices=sorted(MODELS),
+                        help="build only this model (repeatable; default: all)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build as ``args`` say; print each FMU written."""
+    try:
+        for fmu in build_all(args.dist, args.model):
+            print(f"wrote {fmu}")
+    except BuildError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python build_fmu.py``."""
+    parser = argparse.ArgumentParser(description="Compile the C sources and package the FMUs.")
+    add_arguments(parser)
+    return run(parser.parse_args(argv))

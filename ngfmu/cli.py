@@ -1,0 +1,85 @@
+"""The ``ngfmu`` command line: ``ngfmu build``, ``ngfmu simulate``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ngfmu import build
+from ngfmu.variables import DAY, RAD_TO_ARCSEC
+
+DEFAULT_FMU = build.DEFAULT_DIST / "NGDrift.fmu"
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from ngfmu.plots import plot_axis_trajectory
+    from ngfmu.simulation import ParameterError, simulate, write_csv
+
+    if not args.fmu.is_file():
+        print(f"error: {args.fmu} not found; run 'ngfmu build' first", file=sys.stderr)
+        return 1
+    parameters = {name: getattr(args, name) for name in ("m11", "m12", "m21", "m22")}
+    parameters.update(latitude=math.radians(args.latitude_deg), rho0=math.radians(args.rho0_deg),
+                      sigma0=math.radians(args.sigma0_deg))
+    try:
+        result = simulate(args.fmu, parameters, stop_time=args.days * DAY,
+                          output_interval=args.step_s)
+    except ParameterError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    k = np.column_stack([result["k_x"], result["k_y"], result["k_z"]])
+    final = result[-1]
+    print(f"{args.fmu.name}: {len(result)} samples over {args.days:g} days")
+    print(f"  final axis k = ({final['k_x']:.9f}, {final['k_y']:.9f}, {final['k_z']:.9f})")
+    print(f"  rho = {math.degrees(final['rho']):.6f} deg, "
+          f"sigma = {math.degrees(final['sigma']):.6f} deg")
+    print(f"  drift angle = {final['drift_angle'] * RAD_TO_ARCSEC:.3f} arcsec "
+          f"({math.degrees(final['drift_angle']):.6f} deg)")
+    if args.csv:
+        print(f"wrote {write_csv(result, args.csv)}")
+    if args.plot:
+        print(f"wrote {plot_axis_trajectory(result['time'], k, result['drift_angle'], args.plot)}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``ngfmu``."""
+    root = argparse.ArgumentParser(prog="ngfmu", description=__doc__)
+    commands = root.add_subparsers(dest="command", required=True)
+
+    b = commands.add_parser("build", help="compile the C sources and package the FMUs")
+    build.add_arguments(b)
+    b.set_defaults(run=build.run)
+
+    s = commands.add_parser("simulate", help="simulate NGDrift and print, write or plot the drift")
+    s.add_argument("--fmu", type=Path, default=DEFAULT_FMU,
+                   help="the NGDrift FMU (default: %(default)s)")
+    for name in ("m11", "m12", "m21", "m22"):
+        s.add_argument(f"--{name}", type=float, default=0.01,
+                       help=f"drift coefficient {name} (dimensionless, default %(default)s)")
+    s.add_argument("--latitude-deg", type=float, default=45.0, help="site latitude in degrees")
+    s.add_argument("--rho0-deg", type=float, default=50.0,
+                   help="initial polar distance of the axis from the Earth's axis, degrees")
+    s.add_argument("--sigma0-deg", type=float, default=0.0,
+                   help="initial azimuth of the axis, degrees")
+    s.add_argument("--days", type=float, default=3.0, help="simulated time in days")
+    s.add_argument("--step-s", type=float, default=600.0, help="output interval in seconds")
+    s.add_argument("--csv", type=Path, help="write all outputs to this CSV file (SI units)")
+    s.add_argument("--plot", type=Path, help="write a PNG of the axis trajectory and drift angle")
+    s.set_defaults(run=_simulate)
+    return root
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ngfmu`` command."""
+    args = parser().parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""Generate ``modelDescription.xml`` and the C variable table from one :class:`ModelSpec`."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+from ngfmu import __version__
+from ngfmu.variables import UNITS, ModelSpec, Variable
+
+LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
+    ("logStatusError", "Errors: rejected calls and invalid input, with the reason"),
+    ("logStatusWarning", "Warnings: adjusted settings and degraded accuracy"),
+    ("logStatusDiscard", "Status requests that cannot be answered"),
+    ("logModel", "Informational messages of the model"),
+    ("logCalls", "Every FMI function call with its arguments"),
+)
+"""Logging categories in the order of the C enum ``LogCategory``."""
+
+
+def _number(value: float | int | bool) -> str:
+    """A decimal text that C's strtod and XML readers map back to the same double."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if not math.isfinite(value):
+        raise ValueError(f"non-finite number {value!r} in a model description")
+    return repr(float(value))
+
+
+def _type_element(var: Variable) -> ET.Element:
+    element = ET.Element(var.type)
+    if var.unit:
+        element.set("unit", var.unit)
+    if var.display_unit:
+        element.set("displayUnit", var.display_unit)
+    if var.minimum is not None:
+        element.set("min", _number(var.minimum))
+    if var.maximum is not None:
+        element.set("max", _number(var.maximum))
+    if var.start is not None:
+        element.set("start", _number(var.start))
+    return element
+
+
+def model_description(spec: ModelSpec, source_files: list[str]) -> str:
+    """The ``modelDescription.xml`` text of ``spec``.
+
+    ``source_files`` are the C files in the FMU's ``sources/`` folder that form the
+    binary (listed in ``SourceFiles`` so that importers can rebuild it).
+    """
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": spec.identifier,
+        "guid": spec.guid,
+        "description": spec.description,
+        "version": spec.version,
+        "generationTool": f"ngfmu {__version__}",
+        "variableNamingConvention": "flat",
+        "numberOfEventIndicators": "0",
+    })
+    cosim = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": spec.identifier,
+        "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0",
+        "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false",
+    })
+    files = ET.SubElement(cosim, "SourceFiles")
+    for name in source_files:
+        ET.SubElement(files, "File", {"name": name})
+
+    units = ET.SubElement(root, "UnitDefinitions")
+    for unit in UNITS:
+        element = ET.SubElement(units, "Unit", {"name": unit.name})
+        ET.SubElement(element, "BaseUnit", {k: str(v) for k, v in unit.base.items()})
+        for display, factor in unit.display.items():
+            ET.SubElement(element, "DisplayUnit", {"name": display, "factor": _number(factor)})
+
+    categories = ET.SubElement(root, "LogCategories")
+    for name, description in LOG_CATEGORIES:
+        ET.SubElement(categories, "Category", {"name": name, "description": description})
+
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": "0.0",
+        "stopTime": _number(spec.default_stop_time),
+        "tolerance": _number(spec.default_tolerance),
+        "stepSize": _number(spec.default_step_size),
+    })
+
+    variables = ET.SubElement(root, "ModelVariables")
+    for vr, var in enumerate(spec.variables):
+        attributes = {
+            "name": var.name,
+            "valueReference": str(vr),
+            "description": var.description,
+            "causality": var.causality,
+            "variability": var.variability,
+        }
+        if var.initial is not None:
+            attributes["initial"] = var.initial
+        scalar = ET.SubElement(variables, "ScalarVariable", attributes)
+        scalar.append(_type_element(var))
+
+    structure = ET.SubElement(root, "ModelStructure")
+    outputs = [i for i, var in enumerate(spec.variables, start=1) if var.causality == "output"]
+    if outputs:
+        element = ET.SubElement(structure, "Outputs")
+        for index in outputs:
+            ET.SubElement(element, "Unknown", {"index": str(index)})
+        element = ET.SubElement(structure, "InitialUnknowns")
+        for index in outputs:
+            ET.SubElement(element, "Unknown", {"index": str(index)})
+
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+_C_TYPE = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN"}
+_SLOT_PREFIX = {"Real": "R", "Integer": "I", "Boolean": "B"}
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _slots(spec: ModelSpec) -> list[int]:
+    counters = {"Real": 0, "Integer": 0, "Boolean": 0}
+    slots = []
+    for var in spec.variables:
+        slots.append(counters[var.type])
+        counters[var.type] += 1
+    return slots
+
+
+def c_header(spec: ModelSpec) -> str:
+    """``model_variables.h``: identifier, GUID, sizes, value references and slots."""
+    counts = {t: sum(v.type == t for v in spec.variables) for t in ("Real", "Integer", "Boolean")}
+    lines = [
+        f"/* Generated by ngfmu.codegen from ngfmu/variables.py for {spec.identifier}; "
+        "do not edit. */",
+        "#ifndef MODEL_VARIABLES_H",
+        "#define MODEL_VARIABLES_H",
+        "",
+        f"#define MODEL_IDENTIFIER {spec.identifier}",
+        f"#define MODEL_IDENTIFIER_STRING {_c_string(spec.identifier)}",
+        f"#define MODEL_GUID {_c_string(spec.guid)}",
+        f"#define MODEL_N_VARIABLES {len(spec.variables)}",
+        f"#define MODEL_N_REAL {counts['Real']}",
+        f"#define MODEL_N_INTEGER {counts['Integer']}",
+        f"#define MODEL_N_BOOLEAN {counts['Boolean']}",
+        "",
+        "/* value references */",
+    ]
+    lines += [f"#define VR_{var.name} {vr}" for vr, var in enumerate(spec.variables)]
+    lines += ["", "/* positions in ModelValues.real / .integer / .boolean */"]
+    lines += [f"#define {_SLOT_PREFIX[var.type]}_{var.name} {slot}"
+              for var, slot in zip(spec.variables, _slots(spec), strict=True)]
+    lines += ["", "extern const VariableInfo model_variables[MODEL_N_VARIABLES];", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _c_double(value: float | int | bool | None) -> str:
+    if value is None:
+        return "0.0"
+    return repr(float(value))
+
+
+def c_table(spec: ModelSpec) -> str:
+    """``model_variables.c``: the table the FMI layer checks every get and set against."""
+    lines = [
+        f"/* Generated by ngfmu.codegen from ngfmu/variables.py for {spec.identifier}; "
+        "do not edit. */",
+        '#include "fmu_model.h"',
+        "",
+        "const VariableInfo model_variables[MODEL_N_VARIABLES] = {",
+    ]
+    for var, slot in zip(spec.variables, _slots(spec), strict=True):
+        fields = [
+            _c_string(var.name),
+            _c_string(var.unit or ""),
+            _C_TYPE[var.type],
+            f"CAUSALITY_{var.causality.upper()}",
+            f"VARIABILITY_{var.variability.upper()}",
+            str(slot),
+            str(int(var.start is not None)),
+            str(int(var.minimum is not None)),
+            str(int(var.maximum is not None)),
+            str(int(var.positive)),
+            _c_double(var.start),
+            _c_double(var.minimum),
+            _c_double(var.maximum),
+        ]
+        lines.append("    { " + ", ".join(fields) + " },")
+    lines += ["};", ""]
+    return "\n".join(lines)

@@ -1,0 +1,186 @@
+"""The one source of truth for every FMU's variables.
+
+Both the ``modelDescription.xml`` and the C value-reference table of each FMU are
+generated from the :class:`ModelSpec` objects in this module (see
+:mod:`ngfmu.codegen`), so the XML and the binary cannot drift apart.
+
+Value references are assigned in declaration order, unique across all types.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+VariableType = Literal["Real", "Integer", "Boolean"]
+Causality = Literal["parameter", "input", "output", "independent"]
+Variability = Literal["constant", "fixed", "tunable", "discrete", "continuous"]
+
+EARTH_RATE = 7.292115e-5
+"""Default rotation rate of the Earth, rad/s."""
+
+DAY = 86400.0
+"""One (solar) day in seconds."""
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A unit of the model description with its display units.
+
+    ``display`` maps a display-unit name to its factor: value_display = factor * value.
+    """
+
+    name: str
+    base: dict[str, int]
+    display: dict[str, float] = field(default_factory=dict)
+
+
+RAD_TO_DEG = 180.0 / math.pi
+RAD_TO_ARCSEC = 3600.0 * RAD_TO_DEG
+
+UNITS: tuple[Unit, ...] = (
+    Unit("rad", {"rad": 1}, {"deg": RAD_TO_DEG, "arcsec": RAD_TO_ARCSEC}),
+    Unit("rad/s", {"rad": 1, "s": -1}, {"deg/h": 3600.0 * RAD_TO_DEG}),
+    Unit("s", {"s": 1}, {"h": 1.0 / 3600.0, "d": 1.0 / DAY}),
+)
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar variable of an FMU.
+
+    ``minimum``/``maximum`` are inclusive and written to the XML; ``positive`` adds the
+    exclusive bound ``value > 0`` that the XML cannot express (it is stated in the
+    description and enforced by the C setter).
+    """
+
+    name: str
+    type: VariableType
+    causality: Causality
+    variability: Variability
+    description: str
+    start: float | int | bool | None = None
+    unit: str | None = None
+    display_unit: str | None = None
+    minimum: float | int | None = None
+    maximum: float | int | None = None
+    positive: bool = False
+
+    @property
+    def initial(self) -> str | None:
+        """The FMI ``initial`` attribute implied by causality."""
+        if self.causality == "output":
+            return "calculated"
+        if self.causality == "parameter":
+            return "exact"
+        return None
+
+    @property
+    def settable(self) -> bool:
+        """Whether fmi2SetXXX may ever address this variable."""
+        return self.causality in ("parameter", "input")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """An FMU: identifier, description and its variables in value-reference order."""
+
+    identifier: str
+    description: str
+    variables: tuple[Variable, ...]
+    sources: tuple[str, ...]
+    """C sources of the model glue and the math core, relative to ``fmu_src``."""
+    default_stop_time: float = 3 * DAY
+    default_step_size: float = 600.0
+    default_tolerance: float = 1e-12
+    version: str = "0.1.0"
+
+    def value_reference(self, name: str) -> int:
+        """The value reference of the variable called ``name``."""
+        for vr, var in enumerate(self.variables):
+            if var.name == name:
+                return vr
+        raise KeyError(f"{self.identifier} has no variable {name!r}")
+
+    def variable(self, name: str) -> Variable:
+        """The variable called ``name``."""
+        return self.variables[self.value_reference(name)]
+
+    @property
+    def guid(self) -> str:
+        """A GUID derived from everything an importer relies on: same spec, same GUID."""
+        text = repr((self.identifier, self.version, self.variables))
+        digest = hashlib.sha256(text.encode()).hexdigest()
+        return "{" + "-".join((digest[:8], digest[8:12], digest[12:16], digest[16:20],
+                               digest[20:32])) + "}"
+
+
+def _angle(name: str, description: str, start: float, lo: float | None, hi: float | None,
+           display: str = "deg") -> Variable:
+    return Variable(name, "Real", "parameter", "fixed", description, start=start,
+                    unit="rad", display_unit=display, minimum=lo, maximum=hi)
+
+
+def _coefficient(name: str, description: str) -> Variable:
+    return Variable(name, "Real", "parameter", "fixed",
+                    f"{description} (dimensionless, torque / (I*Omega*U))", start=0.01)
+
+
+def _output(name: str, description: str, unit: str | None = None,
+            display_unit: str | None = None) -> Variable:
+    return Variable(name, "Real", "output", "continuous", description,
+                    unit=unit, display_unit=display_unit)
+
+
+TIME = Variable("time", "Real", "independent", "continuous",
+                "Simulation time", unit="s")
+
+DRIFT_COEFFICIENTS = (
+    _coefficient("m11", "Conservative drift coefficient of sin(gamma): axial mass unbalance"),
+    _coefficient("m12", "Conservative drift coefficient of sin(2 gamma): rotor ellipticity"),
+    _coefficient("m21", "Non-conservative drift coefficient of sin(gamma)"),
+    _coefficient("m22", "Non-conservative drift coefficient of sin(2 gamma)"),
+)
+
+SITE_AND_AXIS = (
+    _angle("latitude", "Geographic latitude of the gyro site, in [-pi/2, pi/2]",
+           math.radians(45.0), -math.pi / 2, math.pi / 2),
+    _angle("rho0", "Initial polar distance of the rotor axis from the Earth's axis, in [0, pi]",
+           math.radians(50.0), 0.0, math.pi),
+    _angle("sigma0", "Initial azimuth of the rotor axis from the local meridian plane "
+           "(the xi1 axis) at the start time", 0.0, None, None),
+    Variable("earth_rate", "Real", "parameter", "fixed",
+             "Rotation rate of the Earth, U (> 0)", start=EARTH_RATE,
+             unit="rad/s", display_unit="deg/h", positive=True),
+)
+
+TOLERANCE = Variable(
+    "tolerance", "Real", "parameter", "fixed",
+    "Relative and absolute tolerance of the integrator when fmi2SetupExperiment "
+    "defines none (dimensionless)",
+    start=1e-12, minimum=1e-15, maximum=1e-3)
+
+AXIS_OUTPUTS = (
+    _output("k_x", "Rotor axis, component along xi1 (inertial frame, unit vector)"),
+    _output("k_y", "Rotor axis, component along xi2 (inertial frame, unit vector)"),
+    _output("k_z", "Rotor axis, component along xi3 = Earth's axis (unit vector)"),
+    _output("mu", "cos(rho) of the rotor axis (dimensionless)"),
+    _output("rho", "Polar distance of the rotor axis from the Earth's axis", "rad", "deg"),
+    _output("sigma", "Azimuth of the rotor axis in the equatorial plane from xi1, "
+            "continuous (unwrapped); held while the axis is at a pole", "rad", "deg"),
+    _output("drift_angle", "Great-circle angle between the rotor axis and its initial "
+            "direction", "rad", "arcsec"),
+)
+
+NGDRIFT = ModelSpec(
+    identifier="NGDrift",
+    description="Drift of the rotor axis of a non-contact gyroscope fixed to the rotating "
+    "Earth under the suspension torque (m11, m12 conservative; m21, m22 non-conservative)",
+    variables=(TIME, *DRIFT_COEFFICIENTS, *SITE_AND_AXIS, TOLERANCE, *AXIS_OUTPUTS),
+    sources=("models/NGDrift/ngdrift.c", "core/drift_propagator.c", "core/drift_field.c",
+             "core/dop853.c"),
+)
+
+MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT,)}
