@@ -23,7 +23,10 @@ void drift_torque(const DriftField *field, const double up[3], const double k[3]
     const double b = field->m21 - 2.0 * field->m22 * c;
     const double up_x_k[3] = {up[1] * k[2] - up[2] * k[1], up[2] * k[0] - up[0] * k[2],
                               up[0] * k[1] - up[1] * k[0]};
-    for (int i = 0; i < 3; i++) m[i] = a * up_x_k[i] + b * (up[i] - k[i] * c);
+    /* up |k|^2 - k c = k x (up x k) equals up - k c on the sphere and stays tangent off it:
+     * the literal up - k c makes |k| = 1 unstable near an attracting direction. */
+    const double kk = k[0] * k[0] + k[1] * k[1] + k[2] * k[2];
+    for (int i = 0; i < 3; i++) m[i] = a * up_x_k[i] + b * (up[i] * kk - k[i] * c);
 }
 
 void drift_rhs(double tau, const double *k, double *dk_dtau, const void *ctx) {

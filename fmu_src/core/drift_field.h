@@ -16,7 +16,8 @@ void drift_field_init(DriftField *field, double m11, double m12, double m21, dou
 /* Local vertical in the inertial frame xi at dimensionless time tau. */
 void drift_up(const DriftField *field, double tau, double up[3]);
 
-/* m = (m11 - 2 m12 c)(up x k) + (m21 - 2 m22 c)(up - k c), c = k.up */
+/* m = (m11 - 2 m12 c)(up x k) + (m21 - 2 m22 c)(up |k|^2 - k c), c = k.up: on the unit
+ * sphere the torque of model.md, and tangent to every sphere |k| = const. */
 void drift_torque(const DriftField *field, const double up[3], const double k[3], double m[3]);
 
 /* Right-hand side in the form the integrator takes; ctx is a const DriftField *. */

@@ -1,0 +1,123 @@
+"""A lean co-simulation driver: one FMU instance, reused across runs, with its log kept.
+
+fmpy's ``simulate_fmu`` extracts and instantiates the FMU on every call; this driver
+extracts once, instantiates once, and reuses the instance with ``fmi2Reset``.
+Results come back as structured arrays in SI units (time in s, angles in rad).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections.abc import Mapping, Sequence
+from ctypes import byref
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import fmpy
+import numpy as np
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+
+from ngfmu.simulation import check_parameters, model_spec
+
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One message the FMU sent to the logger."""
+
+    status: str
+    category: str
+    message: str
+
+
+class FmuInstance:
+    """One instance of an ngfmu FMU, driven step by step; use as a context manager."""
+
+    def __init__(self, fmu: str | Path, *, instance_name: str = "ngfmu",
+                 logging_on: bool = False) -> None:
+        self.spec = model_spec(fmu)
+        self.log: list[LogRecord] = []
+        self._unzipped = Path(tempfile.mkdtemp(prefix="ngfmu-"))
+        fmpy.extract(str(fmu), unzipdir=str(self._unzipped))
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._record)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))
+        self.slave = FMU2Slave(guid=self.spec.guid, unzipDirectory=str(self._unzipped),
+                               modelIdentifier=self.spec.identifier, instanceName=instance_name)
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        self._fresh = True
+
+    def _record(self, _env: object, _name: bytes, status: int, category: bytes,
+                message: bytes) -> None:
+        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+        self.log.append(LogRecord(label, category.decode(errors="replace"),
+                                  message.decode(errors="replace")))
+
+    def value_references(self, names: Sequence[str]) -> list[int]:
+        """Value references of the variables ``names``."""
+        return [self.spec.value_reference(name) for name in names]
+
+    def run(self, parameters: Mapping[str, float] | None = None, *, stop_time: float,
+            output_interval: float, outputs: Sequence[str] | None = None,
+            start_time: float = 0.0, tolerance: float | None = None) -> np.ndarray:
+        """Reset (when used before), set ``parameters``, run and sample the outputs.
+
+        Samples at start_time + i * output_interval (the last one at stop_time);
+        returns a structured array with ``time`` and each output.
+        """
+        values = check_parameters(self.spec, parameters or {})
+        if outputs is None:
+            outputs = [v.name for v in self.spec.variables if v.causality == "output"]
+        if not (math.isfinite(output_interval) and output_interval > 0):
+            raise ValueError(f"output_interval = {output_interval} s must be finite and > 0")
+        n_steps = max(1, math.ceil((stop_time - start_time) / output_interval - 1e-9))
+        times = start_time + output_interval * np.arange(n_steps + 1, dtype=float)
+        times[-1] = stop_time
+        if not self._fresh:
+            self.slave.reset()
+        self._fresh = False
+        if values:
+            self.slave.setReal(self.value_references(list(values)), list(values.values()))
+        self.slave.setupExperiment(tolerance=tolerance, startTime=start_time, stopTime=stop_time)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+        out_vrs = self.value_references(outputs)
+        result = np.empty(len(times), dtype=[("time", float)] + [(n, float) for n in outputs])
+        result["time"] = times
+        samples = np.empty((len(times), len(outputs)))
+        samples[0] = self.slave.getReal(out_vrs)
+        for i in range(1, len(times)):
+            self.slave.doStep(times[i - 1], times[i] - times[i - 1])
+            samples[i] = self.slave.getReal(out_vrs)
+        for j, name in enumerate(outputs):
+            result[name] = samples[:, j]
+        self.slave.terminate()
+        return result
+
+    def close(self) -> None:
+        """Free the instance and delete the extracted files."""
+        if self.slave is not None:
+            self.slave.freeInstance()
+            self.slave = None
+        shutil.rmtree(self._unzipped, ignore_errors=True)
+
+    def __enter__(self) -> FmuInstance:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()

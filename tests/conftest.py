@@ -1,0 +1,23 @@
+"""Shared fixtures: the FMUs are built once per test session from the working tree."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ngfmu.build import build_all
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with every FMU of the project, freshly built."""
+    dist = tmp_path_factory.mktemp("dist")
+    build_all(dist)
+    return dist
+
+
+@pytest.fixture(scope="session")
+def ngdrift_fmu(fmu_dir: Path) -> Path:
+    """The NGDrift FMU built for this session."""
+    return fmu_dir / "NGDrift.fmu"
