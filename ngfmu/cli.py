@@ -1,4 +1,4 @@
-"""The ``ngfmu`` command line: ``ngfmu build``, ``ngfmu simulate``."""
+"""The ``ngfmu`` command line: ``ngfmu build``, ``ngfmu simulate``, ``ngfmu bench``."""
 
 from __future__ import annotations
 
@@ -47,6 +47,16 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from ngfmu.bench import run
+
+    if not args.fmu.is_file():
+        print(f"error: {args.fmu} not found; run 'ngfmu build' first", file=sys.stderr)
+        return 1
+    print(run(args.fmu, args.json))
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``ngfmu``."""
     root = argparse.ArgumentParser(prog="ngfmu", description=__doc__)
@@ -72,6 +82,12 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--csv", type=Path, help="write all outputs to this CSV file (SI units)")
     s.add_argument("--plot", type=Path, help="write a PNG of the axis trajectory and drift angle")
     s.set_defaults(run=_simulate)
+
+    r = commands.add_parser("bench", help="time NGDrift against the scipy reference")
+    r.add_argument("--fmu", type=Path, default=DEFAULT_FMU,
+                   help="the NGDrift FMU (default: %(default)s)")
+    r.add_argument("--json", type=Path, help="also write the figures as JSON here")
+    r.set_defaults(run=_bench)
     return root
 
 

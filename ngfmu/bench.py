@@ -1,0 +1,105 @@
+"""Benchmarks measured side by side in one run and reported as ratios (no timed asserts).
+
+``drift_vs_scipy``: a 30-day NGDrift run through the FMU against the scipy DOP853
+reference, each at the loosest tolerance of a common ladder that keeps its great-circle
+error to a tighter reference within the accuracy target.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ngfmu.driver import FmuInstance
+from ngfmu.reference import DriftParameters, great_circle_angle, simulate_vector
+from ngfmu.variables import DAY, RAD_TO_ARCSEC
+
+TOLERANCE_LADDER = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12, 1e-13)
+BENCH_CASE = dict(m11=0.01, m12=0.01, m21=0.01, m22=0.01, latitude=0.7853981633974483,
+                  rho0=0.8726646259971648, sigma0=0.0)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The best of several timed repetitions of one configuration."""
+
+    name: str
+    tolerance: float
+    error_arcsec: float
+    seconds: float
+
+
+def best_time(run: Callable[[], object], repeats: int) -> float:
+    """The shortest wall time of ``repeats`` calls of ``run``, in seconds."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def _loosest_accurate(name: str, solve: Callable[[float], np.ndarray], truth: np.ndarray,
+                      target_arcsec: float, repeats: int) -> Timing:
+    for tolerance in TOLERANCE_LADDER:
+        error = great_circle_angle(solve(tolerance), truth).max() * RAD_TO_ARCSEC
+        if error <= target_arcsec:
+            seconds = best_time(lambda tol=tolerance: solve(tol), repeats)
+            return Timing(name, tolerance, float(error), seconds)
+    raise RuntimeError(f"{name} misses {target_arcsec} arcsec even at the tightest tolerance")
+
+
+def drift_vs_scipy(fmu: Path, days: float = 30.0, output_interval: float = 3600.0,
+                   target_arcsec: float = 1e-3, repeats: int = 5) -> dict[str, object]:
+    """Time NGDrift (FMU via the lean driver) and scipy at equal accuracy; return the figures."""
+    times = np.arange(0.0, days * DAY + output_interval / 2, output_interval)
+    parameters = DriftParameters(**BENCH_CASE)
+    truth = simulate_vector(parameters, times, rtol=3e-14, atol=1e-16)
+    with FmuInstance(fmu) as inst:
+        def solve_fmu(tolerance: float) -> np.ndarray:
+            r = inst.run(BENCH_CASE, stop_time=times[-1], output_interval=output_interval,
+                         tolerance=tolerance, outputs=["k_x", "k_y", "k_z"])
+            return np.column_stack([r["k_x"], r["k_y"], r["k_z"]])
+
+        fmu_timing = _loosest_accurate("NGDrift FMU (fmpy ctypes calls)", solve_fmu, truth,
+                                       target_arcsec, repeats)
+
+    def solve_scipy(tolerance: float) -> np.ndarray:
+        return simulate_vector(parameters, times, rtol=tolerance, atol=tolerance * 1e-2)
+
+    scipy_timing = _loosest_accurate("scipy DOP853 reference", solve_scipy, truth,
+                                     target_arcsec, repeats)
+    return {
+        "benchmark": f"NGDrift {days:g} days, outputs every {output_interval:g} s, "
+                     f"accuracy target {target_arcsec:g} arcsec",
+        "fmu": asdict(fmu_timing),
+        "scipy": asdict(scipy_timing),
+        "speedup": scipy_timing.seconds / fmu_timing.seconds,
+    }
+
+
+def format_table(result: dict[str, object]) -> str:
+    """A plain-text table of :func:`drift_vs_scipy`'s figures."""
+    lines = [str(result["benchmark"]),
+             f"{'run':34s} {'tolerance':>9s} {'error (arcsec)':>14s} {'time (ms)':>10s}"]
+    for key in ("fmu", "scipy"):
+        row = result[key]
+        assert isinstance(row, dict)
+        lines.append(f"{row['name']:34s} {row['tolerance']:9.0e} {row['error_arcsec']:14.2e} "
+                     f"{row['seconds'] * 1e3:10.2f}")
+    lines.append(f"speed-up of the FMU over scipy: {result['speedup']:.1f}x")
+    return "\n".join(lines)
+
+
+def run(fmu: Path, json_path: Path | None = None) -> str:
+    """Run the benchmark, write JSON if asked, and return the table."""
+    result = drift_vs_scipy(fmu)
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(result, indent=2) + "\n")
+    return format_table(result)
