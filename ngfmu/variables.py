@@ -123,9 +123,14 @@ def _angle(name: str, description: str, start: float, lo: float | None, hi: floa
                     unit="rad", display_unit=display, minimum=lo, maximum=hi)
 
 
+COEFFICIENT_BOUND = 1.0
+"""Largest |m_ij| accepted: ten times the paper's largest case; real gyros have ~1e-2."""
+
+
 def _coefficient(name: str, description: str) -> Variable:
     return Variable(name, "Real", "parameter", "fixed",
-                    f"{description} (dimensionless, torque / (I*Omega*U))", start=0.01)
+                    f"{description} (dimensionless, torque / (I*Omega*U))", start=0.01,
+                    minimum=-COEFFICIENT_BOUND, maximum=COEFFICIENT_BOUND)
 
 
 def _output(name: str, description: str, unit: str | None = None,
@@ -152,8 +157,8 @@ SITE_AND_AXIS = (
     _angle("sigma0", "Initial azimuth of the rotor axis from the local meridian plane "
            "(the xi1 axis) at the start time", 0.0, None, None),
     Variable("earth_rate", "Real", "parameter", "fixed",
-             "Rotation rate of the Earth, U (> 0)", start=EARTH_RATE,
-             unit="rad/s", display_unit="deg/h", positive=True),
+             "Rotation rate of the Earth, U (> 0, at most 0.01 rad/s)", start=EARTH_RATE,
+             unit="rad/s", display_unit="deg/h", maximum=1e-2, positive=True),
 )
 
 TOLERANCE = Variable(

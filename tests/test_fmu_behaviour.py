@@ -43,14 +43,16 @@ def steps(inst, t0, h, n):
 @pytest.mark.parametrize(("name", "value", "fragment"), [
     ("latitude", 1.6, "[-1.5707963267948966, 1.5707963267948966]"),
     ("latitude", -2.0, "latitude = -2"),
-    ("rho0", -0.1, "[0, 3.1415926535897931]"),
+    ("rho0", -0.1, "[0, 3.141592653589793] rad"),
     ("rho0", 3.2, "rho0 = 3.2"),
-    ("earth_rate", 0.0, "(0, +inf)"),
+    ("earth_rate", 0.0, "(0, 0.01] rad/s"),
+    ("earth_rate", 1e300, "earth_rate = 1e+300"),
+    ("m12", 1.5, "m12 = 1.5 is out of range; valid range [-1, 1]"),
     ("earth_rate", -1.0, "earth_rate = -1"),
     ("m11", math.nan, "not finite"),
     ("m22", math.inf, "not finite"),
     ("sigma0", -math.inf, "not finite"),
-    ("tolerance", 0.1, "tolerance = 0.10000000000000001"),
+    ("tolerance", 0.1, "tolerance = 0.1 is out of range; valid range [1e-15, 0.001]"),
 ])
 def test_bad_parameter_is_rejected_with_reason(inst, name, value, fragment):
     with pytest.raises(FMICallException):

@@ -366,6 +366,8 @@ const char *dop853_status_message(Dop853Status st)
         return "right-hand side or solution is not finite (NaN or Inf)";
     case DOP853_TOO_MANY_REJECTIONS:
         return "too many consecutive rejected steps";
+    case DOP853_TOO_MANY_STEPS:
+        return "the work bound of the call was reached (too many steps)";
     }
     return "unknown dop853 status";
 }

@@ -58,7 +58,8 @@ typedef enum {
     DOP853_BAD_ARGUMENT = -1,
     DOP853_STEP_TOO_SMALL = -2,
     DOP853_NOT_FINITE = -3,
-    DOP853_TOO_MANY_REJECTIONS = -4
+    DOP853_TOO_MANY_REJECTIONS = -4,
+    DOP853_TOO_MANY_STEPS = -5 /* a caller's work bound was reached */
 } Dop853Status;
 
 /* Initialise *s at (t0, y0): validates the arguments, evaluates f(t0, y0) and

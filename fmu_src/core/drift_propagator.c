@@ -19,7 +19,11 @@ static void fill_sample(const DriftPropagator *p, const double k_raw[3], double 
 }
 
 Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out) {
-    while (p->ode.t < tau) {
+    if (!isfinite(tau)) return DOP853_BAD_ARGUMENT;
+    /* far more steps than any accepted parameter set needs: a bound, not a hang */
+    const double budget = DRIFT_STEPS_PER_TAU * (tau - p->ode.t) + DRIFT_MIN_STEP_BUDGET;
+    for (double taken = 0; p->ode.t < tau; taken++) {
+        if (taken > budget) return DOP853_TOO_MANY_STEPS;
         Dop853Status status = dop853_step(&p->ode, drift_rhs, &p->field);
         if (status != DOP853_OK) return status;
         p->sigma_step_start = p->sigma_step_end;

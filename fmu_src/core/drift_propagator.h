@@ -24,6 +24,10 @@ typedef struct {
 
 /* hmax bounds the step in tau so the error estimate never spans a day unseen. */
 #define DRIFT_MAX_STEP 1.0
+/* Work bound of one sample call: with |m| <= 1 and tolerance >= 1e-15 a step is longer
+ * than 1e-2 in tau, so this leaves a margin of 100. */
+#define DRIFT_STEPS_PER_TAU 1e4
+#define DRIFT_MIN_STEP_BUDGET 1e5
 
 Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
                                    double tolerance);

@@ -421,13 +421,21 @@ static int check_settable(Instance *inst, const char *function, const VariableIn
     return 0;
 }
 
+/* The shortest %g text that reads back as x: "0.001", not "0.001000000000000000021". */
+static void format_shortest(double x, char *text, size_t size) {
+    for (int digits = 15; digits <= 17; digits++) {
+        snprintf(text, size, "%.*g", digits, x);
+        if (strtod(text, NULL) == x) return;
+    }
+}
+
 static void format_range(const VariableInfo *v, char *text, size_t size) {
+    char lo[32] = "-inf", hi[32] = "+inf";
+    if (v->has_min) format_shortest(v->min, lo, sizeof lo);
+    if (v->has_max) format_shortest(v->max, hi, sizeof hi);
     if (v->positive) {
-        snprintf(text, size, "(0, +inf)");
+        snprintf(text, size, "(0, %s]", hi);
     } else if (v->type == VT_REAL) {
-        char lo[32] = "-inf", hi[32] = "+inf";
-        if (v->has_min) snprintf(lo, sizeof lo, "%.17g", v->min);
-        if (v->has_max) snprintf(hi, sizeof hi, "%.17g", v->max);
         snprintf(text, size, "[%s, %s]", lo, hi);
     } else {
         snprintf(text, size, "[%.0f, %.0f]", v->has_min ? v->min : -2147483648.0,
@@ -445,10 +453,11 @@ static int in_range(const VariableInfo *v, double x) {
 
 static int check_value(Instance *inst, const char *function, const VariableInfo *v, double x) {
     if (in_range(v, x)) return 1;
-    char range[96];
+    char range[96], text[32];
     format_range(v, range, sizeof range);
+    format_shortest(x, text, sizeof text);
     if (v->type == VT_REAL)
-        fail(inst, function, "%s = %.17g%s%s is %s; valid range %s%s%s", v->name, x, v->unit[0] ? " " : "",
+        fail(inst, function, "%s = %s%s%s is %s; valid range %s%s%s", v->name, text, v->unit[0] ? " " : "",
              v->unit, isfinite(x) ? "out of range" : "not finite", range, v->unit[0] ? " " : "", v->unit);
     else
         fail(inst, function, "%s = %.0f is out of range; valid range %s", v->name, x, range);
@@ -500,16 +509,19 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---- FMU state ---------------------------------------------------------------- */
 
 static int valid_snapshot(const Snapshot *s) {
-    return s->magic == SNAPSHOT_MAGIC && s->size == sizeof *s && strcmp(s->guid, MODEL_GUID) == 0;
+    const unsigned mode = (unsigned)s->mode;
+    const int one_alive_mode = (mode & ALIVE) == mode && mode != 0 && (mode & (mode - 1)) == 0;
+    return s->magic == SNAPSHOT_MAGIC && s->size == sizeof *s && memchr(s->guid, '\0', sizeof s->guid) &&
+           strcmp(s->guid, MODEL_GUID) == 0 && one_alive_mode;
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     ENTER(GetFMUstate, ALLOWED_FMUstate);
     if (!FMUstate) return fail(inst, "fmi2GetFMUstate", "FMUstate is NULL");
+    if (*FMUstate && !valid_snapshot((const Snapshot *)*FMUstate))
+        return fail(inst, "fmi2GetFMUstate", "*FMUstate is neither NULL nor a state of %s", MODEL_IDENTIFIER_STRING);
     Snapshot *copy = *FMUstate ? (Snapshot *)*FMUstate : calloc(1, sizeof *copy);
     if (!copy) return fail(inst, "fmi2GetFMUstate", "out of memory");
-    if (*FMUstate && !valid_snapshot(copy))
-        return fail(inst, "fmi2GetFMUstate", "*FMUstate is neither NULL nor a state of %s", MODEL_IDENTIFIER_STRING);
     memcpy(copy, &inst->s, sizeof *copy);
     *FMUstate = copy;
     return fmi2OK;
@@ -562,10 +574,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         return fail(inst, "fmi2DeSerializeFMUstate", "size = %zu, but a state of %s has %zu bytes", size,
                     MODEL_IDENTIFIER_STRING, sizeof incoming);
     memcpy(&incoming, serializedState, sizeof incoming);
-    incoming.guid[sizeof incoming.guid - 1] = '\0';
     if (!valid_snapshot(&incoming))
         return fail(inst, "fmi2DeSerializeFMUstate", "the bytes are not a serialized state of %s (GUID %s)",
                     MODEL_IDENTIFIER_STRING, MODEL_GUID);
+    if (*FMUstate && !valid_snapshot((const Snapshot *)*FMUstate))
+        return fail(inst, "fmi2DeSerializeFMUstate", "*FMUstate is neither NULL nor a state of %s",
+                    MODEL_IDENTIFIER_STRING);
     Snapshot *copy = *FMUstate ? (Snapshot *)*FMUstate : calloc(1, sizeof *copy);
     if (!copy) return fail(inst, "fmi2DeSerializeFMUstate", "out of memory");
     memcpy(copy, &incoming, sizeof *copy);

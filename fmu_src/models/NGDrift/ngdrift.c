@@ -29,19 +29,22 @@ ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env) {
     return MODEL_OK;
 }
 
-/* The tolerance the integrator can honour in double precision. */
+/* Tolerances the integrator honours: double precision below, drift-worthy accuracy above. */
 #define TOLERANCE_FLOOR 1e-15
+#define TOLERANCE_CEILING 1e-3
 
 ModelStatus model_initialize(ModelState *state, ModelValues *values, double start_time, int tolerance_defined,
                              double tolerance, const ModelEnv *env) {
     ModelStatus result = MODEL_OK;
-    double tol = tolerance_defined ? tolerance : values->real[R_tolerance];
-    if (tol < TOLERANCE_FLOOR) {
-        char text[160];
-        snprintf(text, sizeof text, "fmi2ExitInitializationMode: tolerance %g is below %g; using %g", tol,
-                 TOLERANCE_FLOOR, TOLERANCE_FLOOR);
+    const double requested = tolerance_defined ? tolerance : values->real[R_tolerance];
+    const double tol = requested < TOLERANCE_FLOOR     ? TOLERANCE_FLOOR
+                       : requested > TOLERANCE_CEILING ? TOLERANCE_CEILING
+                                                       : requested;
+    if (tol != requested) {
+        char text[200];
+        snprintf(text, sizeof text, "fmi2ExitInitializationMode: tolerance %g is outside [%g, %g]; using %g",
+                 requested, TOLERANCE_FLOOR, TOLERANCE_CEILING, tol);
         env->log(env, MODEL_LOG_WARNING, text);
-        tol = TOLERANCE_FLOOR;
         result = MODEL_WARNING;
     }
     state->earth_rate = values->real[R_earth_rate];

@@ -1,0 +1,167 @@
+"""The C harness tests/c/test_fmi2_ngdrift.c, linked directly with the NGDrift sources.
+
+The harness drives the whole FMI 2.0 Co-Simulation API (lifecycle, calling sequence,
+argument checks, stepping, status, FMU state, concurrent instances) and checks itself;
+it prints one line per check and ends with ``N passed, M failed``. It is built and run
+
+(i)   plain, ``-O2``;
+(ii)  under AddressSanitizer + UndefinedBehaviorSanitizer (leak detection on);
+(iii) under ThreadSanitizer for its ``threads`` group, where the runtime works.
+
+All builds use the project's strict warning flags (``-Werror``).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import re
+import shutil
+import subprocess
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from ngfmu.build import SANITIZERS, WARNINGS, compiler, fmi_headers_dir, stage_sources
+from ngfmu.variables import NGDRIFT
+
+HARNESS = Path(__file__).resolve().parent / "c" / "test_fmi2_ngdrift.c"
+BASE_FLAGS = ("-std=c99", "-g", "-pthread")
+SUMMARY = re.compile(r"(\d+) passed, (\d+) failed")
+RUN_TIMEOUT = 300  # seconds; a hang is a failure, not a stuck test session
+
+SANITIZER_ENV = {
+    "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1",
+    "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
+    "TSAN_OPTIONS": "halt_on_error=1:second_deadlock_stack=1",
+}
+
+
+@dataclass(frozen=True)
+class Staged:
+    """The NGDrift sources staged flat with the generated variable table."""
+
+    directory: Path
+    c_files: tuple[str, ...]
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory: pytest.TempPathFactory) -> Staged:
+    directory = tmp_path_factory.mktemp("ngdrift-sources")
+    return Staged(directory, tuple(stage_sources(NGDRIFT, directory)))
+
+
+def build(staged: Staged, flags: Sequence[str], output: Path) -> Path:
+    """Compile the harness with every staged C file; fail the test on any diagnostic."""
+    command = [
+        compiler(), *BASE_FLAGS, *WARNINGS, *flags,
+        "-I", str(staged.directory), "-I", str(fmi_headers_dir()),
+        *(str(staged.directory / name) for name in staged.c_files), str(HARNESS),
+        "-o", str(output), "-lm",
+    ]
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    assert result.returncode == 0, (
+        f"compiling the harness failed:\n{' '.join(command)}\n{result.stderr}")
+    assert not result.stderr.strip(), f"the compiler said something:\n{result.stderr}"
+    return output
+
+
+def run(command: Sequence[str]) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, **SANITIZER_ENV}
+    env.pop("HARNESS_ECHO", None)
+    try:
+        return subprocess.run(list(command), capture_output=True, text=True, check=False, env=env,
+                              timeout=RUN_TIMEOUT)
+    except subprocess.TimeoutExpired as error:
+        out = error.stdout.decode() if isinstance(error.stdout, bytes) else (error.stdout or "")
+        pytest.fail(f"{' '.join(command)} did not finish in {RUN_TIMEOUT} s; output so far:\n{out}")
+
+
+def assert_all_passed(result: subprocess.CompletedProcess[str], label: str) -> int:
+    """Exit code 0 and a final line ``N passed, 0 failed``; returns N."""
+    lines = result.stdout.strip().splitlines()
+    last = lines[-1] if lines else ""
+    summary = SUMMARY.fullmatch(last)
+    failures = [line for line in lines if line.startswith("FAIL")]
+    ok = (result.returncode == 0 and summary is not None and summary[2] == "0"
+          and int(summary[1]) > 0)
+    assert ok, (
+        f"{label}: exit code {result.returncode}, last line {last!r}\n"
+        + ("failed checks:\n" + "\n".join(failures) + "\n" if failures else "")
+        + f"--- stdout ---\n{result.stdout}\n--- stderr ---\n{result.stderr}"
+    )
+    assert summary is not None
+    return int(summary[1])
+
+
+def test_harness_plain(staged: Staged, tmp_path: Path):
+    binary = build(staged, ["-O2"], tmp_path / "harness_o2")
+    result = run([str(binary)])
+    n = assert_all_passed(result, "-O2")
+    assert n > 500, result.stdout
+    # every group ran and the step-grid comparison reported its finding
+    for group in ("instantiate", "sequence", "input", "poles", "stepping", "status", "state",
+                  "threads"):
+        assert f"# {group}\n" in result.stdout, group
+    assert "info step grid irregular vs 3600 s: bit-identical" in result.stdout, result.stdout
+
+
+def test_harness_address_undefined_sanitizers(staged: Staged, tmp_path: Path):
+    binary = build(staged, ["-O1", *SANITIZERS], tmp_path / "harness_asan")
+    result = run([str(binary)])
+    assert_all_passed(result, "AddressSanitizer + UndefinedBehaviorSanitizer")
+    assert "Sanitizer" not in result.stderr, result.stderr
+
+
+def test_harness_rejects_unknown_group(staged: Staged, tmp_path: Path):
+    binary = build(staged, ["-O0"], tmp_path / "harness_o0")
+    result = run([str(binary), "no-such-group"])
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "threads" in result.stderr
+
+
+def _tsan_unavailable(tmp_path: Path) -> str | None:
+    """Why ThreadSanitizer cannot run here, or None when it can."""
+    probe = tmp_path / "tsan_probe.c"
+    probe.write_text(
+        "#include <pthread.h>\n"
+        "static void *work(void *arg) { return arg; }\n"
+        "int main(void) { pthread_t t; if (pthread_create(&t, 0, work, 0)) return 1;\n"
+        "                 return pthread_join(t, 0); }\n")
+    binary = tmp_path / "tsan_probe"
+    result = subprocess.run([compiler(), "-fsanitize=thread", "-pthread", str(probe), "-o",
+                             str(binary)], capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        return f"the compiler cannot link -fsanitize=thread: {result.stderr.strip()[-300:]}"
+    result = subprocess.run([str(binary)], capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        return f"the ThreadSanitizer runtime fails here: {result.stderr.strip()[-300:]}"
+    return None
+
+
+def _without_aslr(command: list[str]) -> list[str] | None:
+    setarch = shutil.which("setarch")
+    return [setarch, platform.machine(), "-R", *command] if setarch else None
+
+
+def test_harness_thread_sanitizer(staged: Staged, tmp_path: Path):
+    reason = _tsan_unavailable(tmp_path)
+    if reason is not None:
+        pytest.skip(reason)
+    binary = build(staged, ["-O1", "-fsanitize=thread"], tmp_path / "harness_tsan")
+    command = [str(binary), "threads"]
+    result = run(command)
+    started = any(line.startswith(("ok", "FAIL")) for line in result.stdout.splitlines())
+    if not started and "FATAL: ThreadSanitizer" in result.stderr:
+        # typically "unexpected memory mapping" on kernels with high ASLR entropy
+        retry = _without_aslr(command)
+        if retry is not None:
+            result = run(retry)
+            started = any(line.startswith(("ok", "FAIL")) for line in result.stdout.splitlines())
+        if not started:
+            pytest.skip("the ThreadSanitizer runtime does not start: "
+                        f"{result.stderr.strip()[-300:]}")
+    assert_all_passed(result, "ThreadSanitizer")
+    assert "ThreadSanitizer" not in result.stderr, result.stderr
