@@ -21,7 +21,7 @@ from pathlib import Path
 
 import fmpy
 
-from ngfmu import codegen
+from ngfmu import codegen, platforms
 from ngfmu.variables import MODELS, ModelSpec
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -131,13 +131,38 @@ def _write_zip_entry(archive: zipfile.ZipFile, name: str, data: bytes) -> None:
     archive.writestr(info, data)
 
 
-def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[str] = ()) -> Path:
-    """Build ``dist/<Model>.fmu`` for this platform (linux64) and return its path."""
+def _cross_binaries(spec: ModelSpec, sources: Path, c_files: Sequence[str],
+                    work: Path) -> list[tuple[str, Path]]:
+    """(archive name, file) of the win64 and darwin64 binaries whose toolchains are here."""
+    binaries = []
+    for name, missing in platforms.available_targets().items():
+        if name == "linux64":
+            continue
+        if missing:
+            print(f"note: {spec.identifier}.fmu without {missing}", file=sys.stderr)
+            continue
+        target = platforms.TARGETS[name]
+        output = work / name / f"{spec.identifier}{target.suffix}"
+        binaries.append((target.binary_path(spec.identifier),
+                         platforms.compile_for(target, sources, c_files, output)))
+    return binaries
+
+
+def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[str] = (),
+              cross: bool = True) -> Path:
+    """Build ``dist/<Model>.fmu`` and return its path.
+
+    The FMU holds the linux64 binary, and the win64 and darwin64 binaries when ``cross``
+    and their toolchains are installed (a missing one is named on stderr).
+    ``extra_flags`` (e.g. sanitizers) apply to the linux64 binary, which then goes alone.
+    """
     with tempfile.TemporaryDirectory(prefix=f"ngfmu-{spec.identifier}-") as tmp:
         sources = Path(tmp) / "sources"
         c_files = stage_sources(spec, sources)
         binary = compile_shared_library(sources, c_files, Path(tmp) / f"{spec.identifier}.so",
                                         extra_flags)
+        others = _cross_binaries(spec, sources, c_files, Path(tmp)) if cross and not extra_flags \
+            else []
         dist.mkdir(parents=True, exist_ok=True)
         fmu = dist / f"{spec.identifier}.fmu"
         partial = fmu.with_suffix(".fmu.part")
@@ -145,6 +170,8 @@ def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[
             _write_zip_entry(archive, "modelDescription.xml",
                              codegen.model_description(spec, c_files).encode())
             _write_zip_entry(archive, f"binaries/linux64/{spec.identifier}.so", binary.read_bytes())
+            for name, path in others:
+                _write_zip_entry(archive, name, path.read_bytes())
             for path in sorted(sources.iterdir()):
                 _write_zip_entry(archive, f"sources/{path.name}", path.read_bytes())
             _write_zip_entry(archive, "documentation/index.html", documentation(spec).encode())
@@ -153,13 +180,13 @@ def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[
 
 
 def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
-              extra_flags: Sequence[str] = ()) -> list[Path]:
+              extra_flags: Sequence[str] = (), cross: bool = True) -> list[Path]:
     """Build the FMUs named in ``models`` (all by default) into ``dist``."""
     names = list(MODELS) if models is None else list(models)
     unknown = [name for name in names if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
-    return [build_fmu(MODELS[name], dist, extra_flags) for name in names]
+    return [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -168,12 +195,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder of the .fmu files (default: dist/)")
     parser.add_argument("--model", action="append", choices=sorted(MODELS),
                         help="build only this model (repeatable; default: all)")
+    parser.add_argument("--linux-only", action="store_true",
+                        help="skip the win64 and darwin64 cross-builds")
 
 
 def run(args: argparse.Namespace) -> int:
     """Build as ``args`` say; print each FMU written."""
     try:
-        for fmu in build_all(args.dist, args.model):
+        for fmu in build_all(args.dist, args.model, cross=not args.linux_only):
             print(f"wrote {fmu}")
     except BuildError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -82,7 +82,7 @@ def test_binary_table_matches_xml(fmu):
         slave.enterInitializationMode()
         for v in variables:
             getter = {"Real": slave.getReal, "Integer": slave.getInteger,
-                      "Boolean": slave.getBoolean}[v.type]
+                      "Enumeration": slave.getInteger, "Boolean": slave.getBoolean}[v.type]
             value = getter([v.valueReference])[0]
             if v.causality == "parameter":
                 assert value == pytest.approx(float(v.start), rel=0, abs=0), v.name
@@ -100,7 +100,7 @@ def test_binary_enforces_xml_bounds(fmu, bound):
             continue
         limit = float(limit)
         outside = limit + (-1 if bound == "min" else 1) * max(1.0, abs(limit)) * 1e-9
-        if v.type == "Integer":
+        if v.type in ("Integer", "Enumeration"):
             outside = int(limit) + (-1 if bound == "min" else 1)
         with FmuInstance(fmu) as inst:
             setter = inst.slave.setReal if v.type == "Real" else inst.slave.setInteger

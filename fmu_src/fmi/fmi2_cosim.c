@@ -53,6 +53,15 @@ typedef enum {
 
 /* ---- logging ------------------------------------------------------------------ */
 
+/* MinGW's gcc checks "printf" against Microsoft's rules; the C99 printf it links wants gnu_printf. */
+#if defined(__MINGW32__)
+#define PRINTF_LIKE(f, a) __attribute__((format(gnu_printf, f, a)))
+#elif defined(__GNUC__)
+#define PRINTF_LIKE(f, a) __attribute__((format(printf, f, a)))
+#else
+#define PRINTF_LIKE(f, a)
+#endif
+
 typedef enum { LOG_ERROR, LOG_WARNING, LOG_DISCARD, LOG_MODEL, LOG_CALLS, LOG_N_CATEGORIES } LogCategory;
 
 /* Order as in ngfmu.codegen.LOG_CATEGORIES, i.e. as in modelDescription.xml. */
@@ -86,11 +95,7 @@ typedef struct {
 } Instance;
 
 static void log_message(const Instance *inst, LogCategory category, fmi2Status status,
-                        const char *format, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 4, 5)))
-#endif
-    ;
+                        const char *format, ...) PRINTF_LIKE(4, 5);
 
 static void log_message(const Instance *inst, LogCategory category, fmi2Status status,
                         const char *format, ...) {
@@ -113,11 +118,7 @@ static void log_message(const Instance *inst, LogCategory category, fmi2Status s
 }
 
 /* Every fmi2Error leaves the instance in the error state, as the standard defines. */
-static fmi2Status fail(Instance *inst, const char *function, const char *format, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 3, 4)))
-#endif
-    ;
+static fmi2Status fail(Instance *inst, const char *function, const char *format, ...) PRINTF_LIKE(3, 4);
 
 static fmi2Status fail(Instance *inst, const char *function, const char *format, ...) {
     char reason[768];
