@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-VariableType = Literal["Real", "Integer", "Boolean"]
+VariableType = Literal["Real", "Integer", "Boolean", "Enumeration"]
 Causality = Literal["parameter", "input", "output", "independent"]
 Variability = Literal["constant", "fixed", "tunable", "discrete", "continuous"]
 
@@ -48,6 +48,23 @@ UNITS: tuple[Unit, ...] = (
 
 
 @dataclass(frozen=True)
+class EnumerationType:
+    """An FMI Enumeration type: items in value order, values 0, 1, 2, ..."""
+
+    name: str
+    description: str
+    items: tuple[tuple[str, str], ...]
+    """(name, description) of each item; its value is its position."""
+
+    def value(self, item: str) -> int:
+        """The value of the item called ``item``."""
+        names = [name for name, _ in self.items]
+        if item not in names:
+            raise KeyError(f"{self.name} has no item {item!r}; items: {', '.join(names)}")
+        return names.index(item)
+
+
+@dataclass(frozen=True)
 class Variable:
     """One scalar variable of an FMU.
 
@@ -67,6 +84,9 @@ class Variable:
     minimum: float | int | None = None
     maximum: float | int | None = None
     positive: bool = False
+    declared_type: EnumerationType | None = None
+    depends_on: tuple[str, ...] | None = None
+    """For outputs: the inputs it depends on directly (None: not stated, i.e. all)."""
 
     @property
     def initial(self) -> str | None:
@@ -92,6 +112,7 @@ class ModelSpec:
     variables: tuple[Variable, ...]
     sources: tuple[str, ...]
     """C sources of the model glue and the math core, relative to ``fmu_src``."""
+    enumerations: tuple[EnumerationType, ...] = ()
     default_stop_time: float = 3 * DAY
     default_step_size: float = 600.0
     default_tolerance: float = 1e-12
@@ -134,9 +155,9 @@ def _coefficient(name: str, description: str) -> Variable:
 
 
 def _output(name: str, description: str, unit: str | None = None,
-            display_unit: str | None = None) -> Variable:
+            display_unit: str | None = None, depends_on: tuple[str, ...] = ()) -> Variable:
     return Variable(name, "Real", "output", "continuous", description,
-                    unit=unit, display_unit=display_unit)
+                    unit=unit, display_unit=display_unit, depends_on=depends_on)
 
 
 TIME = Variable("time", "Real", "independent", "continuous",
@@ -186,6 +207,68 @@ NGDRIFT = ModelSpec(
     variables=(TIME, *DRIFT_COEFFICIENTS, *SITE_AND_AXIS, TOLERANCE, *AXIS_OUTPUTS),
     sources=("models/NGDrift/ngdrift.c", "core/drift_propagator.c", "core/drift_field.c",
              "core/dop853.c"),
+)
+
+COMPENSATION_METHOD = EnumerationType(
+    "CompensationMethod", "How the compensator predicts the drifted axis",
+    (
+        ("none", "The axis is assumed fixed in the inertial frame"),
+        ("first", "First approximation (3.1), in closed form"),
+        ("improved", "The paper's improved first approximation (3.1)+(3.2)+(3.4)"),
+        ("second", "Second-order averaging with first- and second-order periodic terms, "
+                   "pole-regular vector form"),
+        ("numerical", "Numerical propagation of the full model (as NGDrift)"),
+    ),
+)
+
+_INITIAL_AXIS = (math.sin(math.radians(50.0)), 0.0, math.cos(math.radians(50.0)))
+MEASURED_AXIS = tuple(
+    Variable(f"k_meas_{axis}", "Real", "input", "continuous",
+             f"Measured rotor axis, component along xi{i + 1} (inertial frame); "
+             "normalised before use", start=start)
+    for i, (axis, start) in enumerate(zip("xyz", _INITIAL_AXIS, strict=True)))
+_MEASURED_NAMES = tuple(v.name for v in MEASURED_AXIS)
+
+NGCOMPENSATOR = ModelSpec(
+    identifier="NGCompensator",
+    description="Onboard drift compensator of a non-contact gyroscope: predicts the drifted "
+    "rotor axis from estimated drift coefficients and the initial axis, and compares it "
+    "with the measured axis",
+    variables=(
+        TIME,
+        *(Variable(v.name, v.type, v.causality, v.variability,
+                   "Estimate of the c" + v.description[1:], start=v.start,
+                   minimum=v.minimum, maximum=v.maximum) for v in DRIFT_COEFFICIENTS),
+        *SITE_AND_AXIS,
+        TOLERANCE,
+        Variable("method", "Enumeration", "parameter", "fixed",
+                 "Prediction method: 0 none, 1 first, 2 improved, 3 second, 4 numerical",
+                 start=COMPENSATION_METHOD.value("second"), minimum=0,
+                 maximum=len(COMPENSATION_METHOD.items) - 1, declared_type=COMPENSATION_METHOD),
+        *MEASURED_AXIS,
+        _output("k_hat_x", "Predicted rotor axis, component along xi1 (unit vector)"),
+        _output("k_hat_y", "Predicted rotor axis, component along xi2 (unit vector)"),
+        _output("k_hat_z", "Predicted rotor axis, component along xi3 (unit vector)"),
+        _output("rho_hat", "Predicted polar distance of the axis from the Earth's axis",
+                "rad", "deg"),
+        _output("sigma_hat", "Predicted azimuth of the axis, continuous (unwrapped)",
+                "rad", "deg"),
+        _output("residual", "Great-circle angle between the measured axis and the predicted "
+                "axis at the instant of the measurement (the communication point at which "
+                "the inputs were set)", "rad", "arcsec", depends_on=_MEASURED_NAMES),
+        Variable("regime", "Integer", "output", "discrete",
+                 "Regime of (3.1): 1 to the north pole, 2 to the south pole, 3 to mu_star, "
+                 "4 away from mu_star to a pole, 0 on a boundary |f1mu| = |f2mu|",
+                 depends_on=()),
+        Variable("mu_star", "Real", "output", "discrete",
+                 "The equilibrium mu* = f1mu/f2mu of (3.1) in regimes 3 (stable) and 4 "
+                 "(unstable); in the other regimes, which have none, the limit of cos(rho) "
+                 "of (3.1) as time goes on (+1 or -1: the pole the axis tends to)",
+                 depends_on=()),
+    ),
+    sources=("models/NGCompensator/ngcompensator.c", "core/compensator.c",
+             "core/drift_propagator.c", "core/drift_field.c", "core/dop853.c"),
+    enumerations=(COMPENSATION_METHOD,),
 )
 
 MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT,)}
