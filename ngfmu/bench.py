@@ -8,6 +8,8 @@ error to a tighter reference within the accuracy target.
 from __future__ import annotations
 
 import json
+import subprocess
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -15,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ngfmu.build import REPO_ROOT, compile_executable, stage_sources
 from ngfmu.driver import FmuInstance
 from ngfmu.reference import DriftParameters, great_circle_angle, simulate_vector
-from ngfmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.variables import DAY, NGDRIFT, RAD_TO_ARCSEC
 
 TOLERANCE_LADDER = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12, 1e-13)
 BENCH_CASE = dict(m11=0.01, m12=0.01, m21=0.01, m22=0.01, latitude=0.7853981633974483,
@@ -83,6 +86,28 @@ def drift_vs_scipy(fmu: Path, days: float = 30.0, output_interval: float = 3600.
     }
 
 
+def fmi_overhead(repeats: int = 3) -> list[dict[str, float]]:
+    """30-day NGDrift through fmi2DoStep/fmi2GetReal vs the bare C propagator loop.
+
+    A C driver linked with the FMU's sources times both at communication steps of 1 s,
+    60 s and 1 h (best of ``repeats``); returns one dict per step size.
+    """
+    with tempfile.TemporaryDirectory(prefix="ngfmu-bench-") as tmp:
+        sources = Path(tmp) / "sources"
+        c_files = stage_sources(NGDRIFT, sources)
+        program = compile_executable(
+            sources, [*c_files, str(REPO_ROOT / "benchmarks" / "bench_ngdrift.c")],
+            Path(tmp) / "bench_ngdrift")
+        output = subprocess.run([str(program), str(repeats)], capture_output=True, text=True,
+                                check=True).stdout
+    rows = []
+    for line in output.splitlines():
+        fields = dict(item.split("=", 1) for item in line.split())
+        rows.append({key: float(fields[key])
+                     for key in ("step_s", "bare_s", "fmi_s", "ratio", "steps", "max_diff")})
+    return rows
+
+
 def format_table(result: dict[str, object]) -> str:
     """A plain-text table of :func:`drift_vs_scipy`'s figures."""
     lines = [str(result["benchmark"]),
@@ -93,12 +118,20 @@ def format_table(result: dict[str, object]) -> str:
         lines.append(f"{row['name']:34s} {row['tolerance']:9.0e} {row['error_arcsec']:14.2e} "
                      f"{row['seconds'] * 1e3:10.2f}")
     lines.append(f"speed-up of the FMU over scipy: {result['speedup']:.1f}x")
+    overhead = result.get("fmi_overhead")
+    if isinstance(overhead, list):
+        lines += ["", "FMI layer overhead, 30 days (C driver calling fmi2DoStep vs the bare loop)",
+                  f"{'step (s)':>8s} {'steps':>8s} {'bare (ms)':>10s} {'FMI (ms)':>10s} "
+                  f"{'ratio':>6s}"]
+        lines += [f"{row['step_s']:8g} {row['steps']:8.0f} {row['bare_s'] * 1e3:10.2f} "
+                  f"{row['fmi_s'] * 1e3:10.2f} {row['ratio']:6.2f}" for row in overhead]
     return "\n".join(lines)
 
 
 def run(fmu: Path, json_path: Path | None = None) -> str:
     """Run the benchmark, write JSON if asked, and return the table."""
     result = drift_vs_scipy(fmu)
+    result["fmi_overhead"] = fmi_overhead()
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")

@@ -91,19 +91,32 @@ def compiler() -> str:
     raise BuildError("no C compiler found: install gcc (Debian: apt-get install gcc) or set CC")
 
 
-def compile_shared_library(sources_dir: Path, c_files: Sequence[str], output: Path,
-                           extra_flags: Sequence[str] = ()) -> Path:
-    """Compile ``c_files`` of ``sources_dir`` into the shared library ``output``."""
+def _compile(sources_dir: Path, c_files: Sequence[str], output: Path,
+             flags: Sequence[str]) -> Path:
     output.parent.mkdir(parents=True, exist_ok=True)
     command = [
-        compiler(), "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", *WARNINGS,
-        *extra_flags, "-I", str(sources_dir), "-I", str(fmi_headers_dir()),
-        *(str(sources_dir / name) for name in c_files), "-o", str(output), "-lm",
+        compiler(), "-std=c99", "-O2", *WARNINGS, *flags, "-I", str(sources_dir),
+        "-I", str(fmi_headers_dir()), *(str(sources_dir / name) for name in c_files),
+        "-o", str(output), "-lm",
     ]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     if result.returncode != 0:
         raise BuildError(f"compiling {output.name} failed:\n{' '.join(command)}\n{result.stderr}")
     return output
+
+
+def compile_shared_library(sources_dir: Path, c_files: Sequence[str], output: Path,
+                           extra_flags: Sequence[str] = ()) -> Path:
+    """Compile ``c_files`` of ``sources_dir`` into the shared library ``output``."""
+    return _compile(sources_dir, c_files, output,
+                    ["-fPIC", "-shared", "-fvisibility=hidden", *extra_flags])
+
+
+def compile_executable(sources_dir: Path, c_files: Sequence[str], output: Path,
+                       extra_flags: Sequence[str] = ()) -> Path:
+    """Compile a test or benchmark program from ``c_files`` (names in ``sources_dir`` or
+    absolute paths) with the FMU's warnings and headers."""
+    return _compile(sources_dir, c_files, output, extra_flags)
 
 
 def documentation(spec: ModelSpec) -> str:
