@@ -7,6 +7,7 @@ Results come back as structured arrays in SI units (time in s, angles in rad).
 
 from __future__ import annotations
 
+import itertools
 import math
 import shutil
 import tempfile
@@ -18,7 +19,7 @@ from types import TracebackType
 
 import fmpy
 import numpy as np
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import calloc, free, printLogMessage
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -42,6 +43,26 @@ class LogRecord:
     message: str
 
 
+# fmpy's variadic-logger proxy keeps ONE Python logger for the whole process, so every
+# instance shares this one, never-freed callback; componentEnvironment tells whose it is.
+_LOGS: dict[int, list[LogRecord]] = {}
+_next_key = itertools.count(1)
+
+
+def _dispatch(env: int | None, name: bytes, status: int, category: bytes,
+              message: bytes) -> None:
+    log = _LOGS.get(env or 0)
+    if log is None:  # an instance fmpy made with its default callbacks
+        printLogMessage(env, name, status, category, message)
+        return
+    label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+    log.append(LogRecord(label, category.decode(errors="replace"),
+                         message.decode(errors="replace")))
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+
+
 class FmuInstance:
     """One instance of an ngfmu FMU, driven step by step; use as a context manager."""
 
@@ -49,10 +70,13 @@ class FmuInstance:
                  logging_on: bool = False) -> None:
         self.spec = model_spec(fmu)
         self.log: list[LogRecord] = []
+        self._key = next(_next_key)
+        _LOGS[self._key] = self.log
         self._unzipped = Path(tempfile.mkdtemp(prefix="ngfmu-"))
         fmpy.extract(str(fmu), unzipdir=str(self._unzipped))
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._record)
+        self._callbacks.logger = _LOGGER
+        self._callbacks.componentEnvironment = self._key
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
@@ -60,12 +84,6 @@ class FmuInstance:
                                modelIdentifier=self.spec.identifier, instanceName=instance_name)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self._fresh = True
-
-    def _record(self, _env: object, _name: bytes, status: int, category: bytes,
-                message: bytes) -> None:
-        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-        self.log.append(LogRecord(label, category.decode(errors="replace"),
-                                  message.decode(errors="replace")))
 
     def value_references(self, names: Sequence[str]) -> list[int]:
         """Value references of the variables ``names``."""
@@ -113,6 +131,7 @@ class FmuInstance:
         if self.slave is not None:
             self.slave.freeInstance()
             self.slave = None
+        _LOGS.pop(self._key, None)
         shutil.rmtree(self._unzipped, ignore_errors=True)
 
     def __enter__(self) -> FmuInstance:

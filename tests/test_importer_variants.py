@@ -56,3 +56,21 @@ def test_unknown_category_is_an_error_naming_it(inst):
     with pytest.raises(FMICallException):
         inst.slave.setDebugLogging(True, ["logEverything"])
     assert 'unknown log category "logEverything"' in inst.log[-1].message
+
+
+def test_fmpy_default_logger_survives_a_closed_driver(ngdrift_fmu, tmp_path):
+    """fmpy's logger proxy is process-wide: a closed FmuInstance must not leave it dangling."""
+    import gc
+
+    import fmpy
+
+    with FmuInstance(ngdrift_fmu) as inst:
+        inst.run(stop_time=3600.0, output_interval=600.0)
+    del inst
+    gc.collect()
+    unzipped = fmpy.extract(str(ngdrift_fmu), unzipdir=str(tmp_path / "u"))
+    slave = fmpy.fmi2.FMU2Slave(guid="{wrong}", unzipDirectory=unzipped,
+                                modelIdentifier="NGDrift")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        slave.instantiate()  # logs the refusal through fmpy's default logger
+    slave.freeLibrary()
