@@ -1,0 +1,19 @@
+/* NGCompensator: the onboard drift compensator. The state the FMI layer saves and restores. */
+#ifndef MODEL_H
+#define MODEL_H
+
+#include "compensation.h"
+#include "drift_propagator.h"
+
+typedef struct {
+    int method;                   /* CompensationMethod */
+    double earth_rate;            /* rad/s */
+    double start_time;            /* s */
+    FirstApproximation first;     /* methods 1 and 2; regime and mu_star for all */
+    SecondApproximation second;   /* method 3 */
+    DriftPropagator numerical;    /* method 4 */
+    double sigma_hat;             /* last predicted azimuth (method 0 and continuity) */
+    int pole_reported;            /* the singular-at-the-pole note of method 2 was logged */
+} ModelState;
+
+#endif
