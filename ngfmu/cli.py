@@ -1,4 +1,4 @@
-"""The ``ngfmu`` command line: ``ngfmu build``, ``ngfmu simulate``, ``ngfmu bench``."""
+"""The ``ngfmu`` command line: ``build``, ``simulate``, ``bench``, ``accuracy``."""
 
 from __future__ import annotations
 
@@ -57,6 +57,18 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _accuracy(args: argparse.Namespace) -> int:
+    from ngfmu.accuracy import run
+
+    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu") if not (args.dist / n).is_file()]
+    if missing:
+        print(f"error: {', '.join(missing)} not in {args.dist}; run 'ngfmu build' first",
+              file=sys.stderr)
+        return 1
+    print(f"wrote {run(args.dist, args.out)}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``ngfmu``."""
     root = argparse.ArgumentParser(prog="ngfmu", description=__doc__)
@@ -88,6 +100,14 @@ def parser() -> argparse.ArgumentParser:
                    help="the NGDrift FMU (default: %(default)s)")
     r.add_argument("--json", type=Path, help="also write the figures as JSON here")
     r.set_defaults(run=_bench)
+
+    a = commands.add_parser("accuracy", help="measure each compensation method against the "
+                            "full model and write a Markdown report")
+    a.add_argument("--dist", type=Path, default=build.DEFAULT_DIST,
+                   help="folder with NGDrift.fmu and NGCompensator.fmu (default: %(default)s)")
+    a.add_argument("--out", type=Path, default=Path("docs/accuracy.md"),
+                   help="the report (a .json with all figures is written beside it)")
+    a.set_defaults(run=_accuracy)
     return root
 
 

@@ -89,6 +89,15 @@ class FmuInstance:
         """Value references of the variables ``names``."""
         return [self.spec.value_reference(name) for name in names]
 
+    def set_parameters(self, values: Mapping[str, float]) -> None:
+        """Set parameters by name, each through the setter of its type."""
+        reals = {n: v for n, v in values.items() if self.spec.variable(n).type == "Real"}
+        integers = {n: int(v) for n, v in values.items() if n not in reals}
+        if reals:
+            self.slave.setReal(self.value_references(list(reals)), list(reals.values()))
+        if integers:
+            self.slave.setInteger(self.value_references(list(integers)), list(integers.values()))
+
     def run(self, parameters: Mapping[str, float] | None = None, *, stop_time: float,
             output_interval: float, outputs: Sequence[str] | None = None,
             start_time: float = 0.0, tolerance: float | None = None) -> np.ndarray:
@@ -108,21 +117,35 @@ class FmuInstance:
         if not self._fresh:
             self.slave.reset()
         self._fresh = False
-        if values:
-            self.slave.setReal(self.value_references(list(values)), list(values.values()))
+        self.set_parameters(values)
         self.slave.setupExperiment(tolerance=tolerance, startTime=start_time, stopTime=stop_time)
         self.slave.enterInitializationMode()
         self.slave.exitInitializationMode()
-        out_vrs = self.value_references(outputs)
-        result = np.empty(len(times), dtype=[("time", float)] + [(n, float) for n in outputs])
-        result["time"] = times
-        samples = np.empty((len(times), len(outputs)))
-        samples[0] = self.slave.getReal(out_vrs)
+        real_names = [n for n in outputs if self.spec.variable(n).type == "Real"]
+        other_names = [n for n in outputs if n not in real_names]
+        real_vrs = self.value_references(real_names)
+        other_vrs = self.value_references(other_names)
+        reals = np.empty((len(times), len(real_names)))
+        others = np.empty((len(times), len(other_names)), dtype=np.int64)
+
+        def sample(i: int) -> None:
+            if real_vrs:
+                reals[i] = self.slave.getReal(real_vrs)
+            if other_vrs:
+                others[i] = self.slave.getInteger(other_vrs)
+
+        sample(0)
         for i in range(1, len(times)):
             self.slave.doStep(times[i - 1], times[i] - times[i - 1])
-            samples[i] = self.slave.getReal(out_vrs)
-        for j, name in enumerate(outputs):
-            result[name] = samples[:, j]
+            sample(i)
+        dtype = [("time", float)] + [(n, float if n in real_names else np.int64)
+                                     for n in outputs]
+        result = np.empty(len(times), dtype=dtype)
+        result["time"] = times
+        for j, name in enumerate(real_names):
+            result[name] = reals[:, j]
+        for j, name in enumerate(other_names):
+            result[name] = others[:, j]
         self.slave.terminate()
         return result
 

@@ -38,6 +38,8 @@ def check_parameters(spec: ModelSpec, parameters: Mapping[str, float]) -> dict[s
                                  f"parameters: {', '.join(names)}")
         var = spec.variable(name)
         number = float(value)
+        if var.type != "Real" and number != int(number):
+            raise ParameterError(f"{name} = {value} must be a whole number")
         low = -math.inf if var.minimum is None else var.minimum
         high = math.inf if var.maximum is None else var.maximum
         if not math.isfinite(number) or not low <= number <= high or (var.positive and number <= 0):

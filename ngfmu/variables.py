@@ -266,9 +266,10 @@ NGCOMPENSATOR = ModelSpec(
                  "of (3.1) as time goes on (+1 or -1: the pole the axis tends to)",
                  depends_on=()),
     ),
-    sources=("models/NGCompensator/ngcompensator.c", "core/compensator.c",
+    sources=("models/NGCompensator/ngcompensator.c", "core/first_approximation.c",
+             "core/second_approximation.c", "core/second_order_terms.c",
              "core/drift_propagator.c", "core/drift_field.c", "core/dop853.c"),
     enumerations=(COMPENSATION_METHOD,),
 )
 
-MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT,)}
+MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT, NGCOMPENSATOR)}

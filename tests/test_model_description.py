@@ -117,7 +117,7 @@ def test_type_mismatch_is_rejected(fmu):
     with FmuInstance(fmu) as inst:
         with pytest.raises(fmpy.fmi1.FMICallException):
             inst.slave.setInteger([real.valueReference], [1])
-        assert "a Real variable" in inst.log[-1].message
+        assert "of type Real" in inst.log[-1].message
 
 
 def test_default_experiment_and_units(fmu):

@@ -341,7 +341,7 @@ static const VariableInfo *lookup(Instance *inst, const char *function, fmi2Valu
     }
     const VariableInfo *v = &model_variables[vr];
     if (v->type != type) {
-        fail(inst, function, "value reference %u is %s, a %s variable", (unsigned)vr, v->name, TYPE_NAMES[v->type]);
+        fail(inst, function, "value reference %u is %s, of type %s", (unsigned)vr, v->name, TYPE_NAMES[v->type]);
         return NULL;
     }
     return v;

@@ -835,19 +835,19 @@ static void group_input(void) {
         check(to_initialization(c), "to Initialization Mode");
         env_clear(&env);
         check_error(fmi2SetInteger(c, &m11, 1, &i), &env, "fmi2SetInteger(m11)", "fmi2SetInteger", "m11",
-                    "Real variable", NULL);
+                    "of type Real", NULL);
         check(to_initialization(c), "to Initialization Mode");
         env_clear(&env);
         check_error(fmi2GetInteger(c, &kx, 1, &i), &env, "fmi2GetInteger(k_x)", "fmi2GetInteger", "k_x",
-                    "Real variable", NULL);
+                    "of type Real", NULL);
         check(to_initialization(c), "to Initialization Mode");
         env_clear(&env);
         check_error(fmi2SetBoolean(c, &m11, 1, &b), &env, "fmi2SetBoolean(m11)", "fmi2SetBoolean", "m11",
-                    "Real variable", NULL);
+                    "of type Real", NULL);
         check(to_initialization(c), "to Initialization Mode");
         env_clear(&env);
         check_error(fmi2GetBoolean(c, &kx, 1, &b), &env, "fmi2GetBoolean(k_x)", "fmi2GetBoolean", "k_x",
-                    "Real variable", NULL);
+                    "of type Real", NULL);
         check(to_initialization(c), "to Initialization Mode");
         env_clear(&env);
         check_error(fmi2GetString(c, &kx, 1, &s), &env, "fmi2GetString(k_x)", "fmi2GetString", "String", NULL);
