@@ -11,7 +11,7 @@ import json
 import subprocess
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -20,7 +20,7 @@ import numpy as np
 from ngfmu.build import REPO_ROOT, compile_executable, stage_sources
 from ngfmu.driver import FmuInstance
 from ngfmu.reference import DriftParameters, great_circle_angle, simulate_vector
-from ngfmu.variables import DAY, NGDRIFT, RAD_TO_ARCSEC
+from ngfmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
 
 TOLERANCE_LADDER = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12, 1e-13)
 BENCH_CASE = dict(m11=0.01, m12=0.01, m21=0.01, m22=0.01, latitude=0.7853981633974483,
@@ -86,26 +86,44 @@ def drift_vs_scipy(fmu: Path, days: float = 30.0, output_interval: float = 3600.
     }
 
 
+def _run_c_benchmark(spec: ModelSpec, program: str, args: Sequence[str],
+                     c_files: Sequence[str] | None = None) -> str:
+    """Compile benchmarks/<program>.c with ``spec``'s staged sources (all of them, or
+    ``c_files`` of them) and return what it prints."""
+    with tempfile.TemporaryDirectory(prefix="ngfmu-bench-") as tmp:
+        sources = Path(tmp) / "sources"
+        staged = stage_sources(spec, sources)
+        executable = compile_executable(
+            sources, [*(staged if c_files is None else c_files),
+                      str(REPO_ROOT / "benchmarks" / f"{program}.c")], Path(tmp) / program)
+        return subprocess.run([str(executable), *args], capture_output=True, text=True,
+                              check=True).stdout
+
+
+def _key_values(output: str, prefix: str) -> list[dict[str, float]]:
+    """The ``key=value ...`` lines of a C benchmark that start with ``prefix``."""
+    return [{key: float(value) for key, value in (item.split("=", 1) for item in line.split())}
+            for line in output.splitlines() if line.startswith(prefix)]
+
+
 def fmi_overhead(repeats: int = 3) -> list[dict[str, float]]:
     """30-day NGDrift through fmi2DoStep/fmi2GetReal vs the bare C propagator loop.
 
     A C driver linked with the FMU's sources times both at communication steps of 1 s,
     60 s and 1 h (best of ``repeats``); returns one dict per step size.
     """
-    with tempfile.TemporaryDirectory(prefix="ngfmu-bench-") as tmp:
-        sources = Path(tmp) / "sources"
-        c_files = stage_sources(NGDRIFT, sources)
-        program = compile_executable(
-            sources, [*c_files, str(REPO_ROOT / "benchmarks" / "bench_ngdrift.c")],
-            Path(tmp) / "bench_ngdrift")
-        output = subprocess.run([str(program), str(repeats)], capture_output=True, text=True,
-                                check=True).stdout
-    rows = []
-    for line in output.splitlines():
-        fields = dict(item.split("=", 1) for item in line.split())
-        rows.append({key: float(fields[key])
-                     for key in ("step_s", "bare_s", "fmi_s", "ratio", "steps", "max_diff")})
-    return rows
+    output = _run_c_benchmark(NGDRIFT, "bench_ngdrift", [str(repeats)])
+    return [{k: v for k, v in row.items() if k != "sink"}
+            for row in _key_values(output, "step_s=")]
+
+
+def compensator_costs(repeats: int = 5) -> list[dict[str, float]]:
+    """C cost per output time of each compensator method (hourly outputs, 30 days)."""
+    output = _run_c_benchmark(
+        NGCOMPENSATOR, "bench_compensator", [str(repeats)],
+        ["first_approximation.c", "second_approximation.c", "second_order_terms.c", "dop853.c",
+         "drift_field.c", "drift_propagator.c"])
+    return _key_values(output, "method=")
 
 
 def format_table(result: dict[str, object]) -> str:
@@ -125,6 +143,13 @@ def format_table(result: dict[str, object]) -> str:
                   f"{'ratio':>6s}"]
         lines += [f"{row['step_s']:8g} {row['steps']:8.0f} {row['bare_s'] * 1e3:10.2f} "
                   f"{row['fmi_s'] * 1e3:10.2f} {row['ratio']:6.2f}" for row in overhead]
+    costs = result.get("compensator_costs")
+    if isinstance(costs, list):
+        names = {1: "first", 2: "improved", 3: "second", 4: "numerical"}
+        lines += ["", "Compensator cost per output time in C (hourly outputs, 30 days)",
+                  f"{'method':>10s} {'ns/output':>10s} {'init (us)':>10s}"]
+        lines += [f"{names[int(row['method'])]:>10s} {row['ns_per_output']:10.0f} "
+                  f"{row['init_us']:10.2f}" for row in costs]
     return "\n".join(lines)
 
 
@@ -132,6 +157,7 @@ def run(fmu: Path, json_path: Path | None = None) -> str:
     """Run the benchmark, write JSON if asked, and return the table."""
     result = drift_vs_scipy(fmu)
     result["fmi_overhead"] = fmi_overhead()
+    result["compensator_costs"] = compensator_costs()
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")
