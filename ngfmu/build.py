@@ -194,12 +194,18 @@ def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[
 
 def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
               extra_flags: Sequence[str] = (), cross: bool = True) -> list[Path]:
-    """Build the FMUs named in ``models`` (all by default) into ``dist``."""
+    """Build the FMUs named in ``models`` into ``dist``; by default all of them and the
+    container NGSystem.fmu that couples NGDrift and NGCompensator."""
     names = list(MODELS) if models is None else list(models)
     unknown = [name for name in names if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
-    return [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
+    built = [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
+    if models is None and not extra_flags:
+        from ngfmu.system import build_container
+
+        built.append(build_container(dist, dist / "NGSystem.fmu"))
+    return built
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

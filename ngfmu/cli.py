@@ -1,4 +1,4 @@
-"""The ``ngfmu`` command line: ``build``, ``simulate``, ``bench``, ``accuracy``."""
+"""The ``ngfmu`` command line: ``build``, ``simulate``, ``system``, ``bench``, ``accuracy``."""
 
 from __future__ import annotations
 
@@ -69,6 +69,18 @@ def _accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _paper(args: argparse.Namespace) -> int:
+    from ngfmu.paper import reproduce
+
+    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu") if not (args.dist / n).is_file()]
+    if missing:
+        print(f"error: {', '.join(missing)} not in {args.dist}; run 'ngfmu build' first",
+              file=sys.stderr)
+        return 1
+    print(f"wrote {reproduce(args.dist, args.out)}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``ngfmu``."""
     root = argparse.ArgumentParser(prog="ngfmu", description=__doc__)
@@ -108,6 +120,21 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("--out", type=Path, default=Path("docs/accuracy.md"),
                    help="the report (a .json with all figures is written beside it)")
     a.set_defaults(run=_accuracy)
+
+    from ngfmu import system
+
+    y = commands.add_parser("system", help="run a gyro + compensator scenario (TOML) on a "
+                            "co-simulation engine")
+    system.add_arguments(y)
+    y.set_defaults(run=system.run)
+
+    f = commands.add_parser("paper", help="reproduce the paper's figures 1-5 and its checks "
+                            "from runs of the FMUs")
+    f.add_argument("--dist", type=Path, default=build.DEFAULT_DIST,
+                   help="folder with NGDrift.fmu and NGCompensator.fmu (default: %(default)s)")
+    f.add_argument("--out", type=Path, default=Path("out/paper"),
+                   help="folder for fig1.png ... fig5.png and report.md")
+    f.set_defaults(run=_paper)
     return root
 
 

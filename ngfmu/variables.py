@@ -237,7 +237,7 @@ NGCOMPENSATOR = ModelSpec(
     variables=(
         TIME,
         *(Variable(v.name, v.type, v.causality, v.variability,
-                   "Estimate of the c" + v.description[1:], start=v.start,
+                   "Estimate of the " + v.description[0].lower() + v.description[1:], start=v.start,
                    minimum=v.minimum, maximum=v.maximum) for v in DRIFT_COEFFICIENTS),
         *SITE_AND_AXIS,
         TOLERANCE,

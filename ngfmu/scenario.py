@@ -1,0 +1,196 @@
+"""A gyro + compensator scenario read from a TOML file.
+
+Tables and keys (every key is optional; the default is given in brackets)::
+
+    [gyro]          # true drift coefficients of the gyro (NGDrift), dimensionless, |m| <= 1
+    m11 = 0.01      # [0.01]  likewise m12, m21, m22
+
+    [compensator]   # the compensator's estimates (NGCompensator), |m| <= 1
+    m11 = 0.01      # [the [gyro] value of the same coefficient: a perfectly calibrated compensator]
+    method = "second"   # ["second"]  one of none | first | improved | second | numerical
+
+    [site]
+    latitude_deg = 45.0 # [45.0]  in [-90, 90]
+
+    [axis]          # initial rotor axis, shared by the gyro and the compensator
+    rho0_deg = 50.0     # [50.0]  polar distance from the Earth's axis, in [0, 180]
+    sigma0_deg = 0.0    # [0.0]   azimuth from the local meridian plane, any finite value
+
+    [run]
+    days = 3.0      # [3.0]   simulated time, > 0
+    step_s = 600.0  # [600.0] communication step in seconds, > 0 and at most the run length;
+                    #         it need not divide the run: the run ends at the first
+                    #         communication point at or after `days`
+    engine = "ssp"  # ["ssp"] one of ssp | container | driver (see ngfmu.system)
+
+Unknown tables or keys, wrong types and out-of-range values raise :class:`ScenarioError`
+with a message naming the table and key, e.g. ``[site] latitude_deg = 95: must be in
+[-90, 90]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib  # type: ignore[no-redef]
+
+from ngfmu.variables import COEFFICIENT_BOUND, COMPENSATION_METHOD, DAY
+
+METHODS: tuple[str, ...] = tuple(name for name, _ in COMPENSATION_METHOD.items)
+"""The compensation methods, in the order of their enumeration values 0..4."""
+
+ENGINES: tuple[str, ...] = ("ssp", "container", "driver")
+"""The co-simulation engines of :mod:`ngfmu.system`."""
+
+COEFFICIENTS: tuple[str, ...] = ("m11", "m12", "m21", "m22")
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be read or has a bad table, key or value."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One gyro + compensator run. Angles in degrees, time in days and seconds."""
+
+    gyro: dict[str, float] = field(default_factory=lambda: dict.fromkeys(COEFFICIENTS, 0.01))
+    """True drift coefficients m11, m12, m21, m22 of NGDrift."""
+    compensator: dict[str, float] = field(
+        default_factory=lambda: dict.fromkeys(COEFFICIENTS, 0.01))
+    """The compensator's estimates of m11, m12, m21, m22."""
+    method: str = "second"
+    latitude_deg: float = 45.0
+    rho0_deg: float = 50.0
+    sigma0_deg: float = 0.0
+    days: float = 3.0
+    step_s: float = 600.0
+    engine: str = "ssp"
+    name: str = "scenario"
+    """The file stem of the scenario (used in plot titles)."""
+
+    @property
+    def stop_time(self) -> float:
+        """The requested run length in seconds."""
+        return self.days * DAY
+
+    @property
+    def n_steps(self) -> int:
+        """Number of communication steps: the last point is the first at or after stop_time."""
+        return max(1, math.ceil(self.stop_time / self.step_s - 1e-9))
+
+    @property
+    def times(self) -> list[float]:
+        """The communication points i * step_s, i = 0 .. n_steps, in seconds."""
+        return [i * self.step_s for i in range(self.n_steps + 1)]
+
+    @property
+    def method_value(self) -> int:
+        """The enumeration value (0..4) of :attr:`method`."""
+        return METHODS.index(self.method)
+
+    def site_and_axis(self) -> dict[str, float]:
+        """latitude, rho0, sigma0 in radians, as the FMUs take them."""
+        return {"latitude": math.radians(self.latitude_deg), "rho0": math.radians(self.rho0_deg),
+                "sigma0": math.radians(self.sigma0_deg)}
+
+    def drift_parameters(self) -> dict[str, float]:
+        """The start values of NGDrift's parameters (SI units)."""
+        return {**self.gyro, **self.site_and_axis()}
+
+    def compensator_parameters(self) -> dict[str, float]:
+        """The start values of NGCompensator's parameters (SI units; method as 0..4)."""
+        return {**self.compensator, **self.site_and_axis(), "method": self.method_value}
+
+
+_SCHEMA: dict[str, tuple[str, ...]] = {
+    "gyro": COEFFICIENTS,
+    "compensator": (*COEFFICIENTS, "method"),
+    "site": ("latitude_deg",),
+    "axis": ("rho0_deg", "sigma0_deg"),
+    "run": ("days", "step_s", "engine"),
+}
+
+
+def _number(table: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"[{table}] {key} = {value!r}: must be a number")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ScenarioError(f"[{table}] {key} = {value!r}: must be finite")
+    return number
+
+
+def _in_range(table: str, key: str, value: Any, low: float, high: float) -> float:
+    number = _number(table, key, value)
+    if not low <= number <= high:
+        raise ScenarioError(f"[{table}] {key} = {value!r}: must be in [{low:g}, {high:g}]")
+    return number
+
+
+def _positive(table: str, key: str, value: Any) -> float:
+    number = _number(table, key, value)
+    if number <= 0:
+        raise ScenarioError(f"[{table}] {key} = {value!r}: must be > 0")
+    return number
+
+
+def _choice(table: str, key: str, value: Any, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ScenarioError(f"[{table}] {key} = {value!r}: must be one of {' | '.join(choices)}")
+    return value
+
+
+def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
+    """Check the tables of a parsed TOML document and build the :class:`Scenario`."""
+    for table, content in data.items():
+        if table not in _SCHEMA:
+            raise ScenarioError(f"unknown table [{table}]; tables: "
+                                + ", ".join(f"[{t}]" for t in _SCHEMA))
+        if not isinstance(content, dict):
+            raise ScenarioError(f"[{table}] must be a table, not {content!r}")
+        for key in content:
+            if key not in _SCHEMA[table]:
+                raise ScenarioError(f"[{table}] unknown key {key!r}; keys: "
+                                    + ", ".join(_SCHEMA[table]))
+
+    def get(table: str, key: str, default: Any) -> Any:
+        return data.get(table, {}).get(key, default)
+
+    bound = COEFFICIENT_BOUND
+    gyro = {m: _in_range("gyro", m, get("gyro", m, 0.01), -bound, bound) for m in COEFFICIENTS}
+    compensator = {m: _in_range("compensator", m, get("compensator", m, gyro[m]), -bound, bound)
+                   for m in COEFFICIENTS}
+    days = _positive("run", "days", get("run", "days", 3.0))
+    step_s = _positive("run", "step_s", get("run", "step_s", 600.0))
+    if step_s > days * DAY:
+        raise ScenarioError(f"[run] step_s = {step_s:g}: must be at most the run length "
+                            f"days * 86400 = {days * DAY:g} s")
+    return Scenario(
+        gyro=gyro, compensator=compensator,
+        method=_choice("compensator", "method", get("compensator", "method", "second"), METHODS),
+        latitude_deg=_in_range("site", "latitude_deg", get("site", "latitude_deg", 45.0), -90, 90),
+        rho0_deg=_in_range("axis", "rho0_deg", get("axis", "rho0_deg", 50.0), 0, 180),
+        sigma0_deg=_number("axis", "sigma0_deg", get("axis", "sigma0_deg", 0.0)),
+        days=days, step_s=step_s,
+        engine=_choice("run", "engine", get("run", "engine", "ssp"), ENGINES),
+        name=name,
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and check the TOML scenario at ``path``; raises :class:`ScenarioError`."""
+    path = Path(path)
+    try:
+        with path.open("rb") as file:
+            data = tomllib.load(file)
+    except OSError as error:
+        raise ScenarioError(f"cannot read {path}: {error.strerror or error}") from error
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"{path}: not valid TOML: {error}") from error
+    return scenario_from_dict(data, name=path.stem)

@@ -1,0 +1,526 @@
+"""The gyro + compensator system: NGDrift's axis k feeds NGCompensator's k_meas.
+
+Three engines couple the two FMUs with a fixed communication step h (``[run] step_s``)
+at the points t_i = i h, i = 0 .. n (t_n the first point at or after the run length):
+
+``driver`` (:func:`run_driver`)
+    Two :class:`ngfmu.driver.FmuInstance` objects stepped in lock-step in Python,
+    Gauss-Seidel: NGDrift steps t_i -> t_i+1, its k(t_i+1) is set as k_meas, then
+    NGCompensator steps t_i -> t_i+1. No delay: the compensator's own ``residual``
+    read after its step is angle(k(t_i+1), k_hat(t_i+1)). The reference.
+
+``ssp`` (:func:`write_ssp`, :func:`run_ssp`)
+    ``fmpy.ssp.simulation.simulate_ssp``. Its master is Jacobi: in each step every
+    component first sets its inputs from the connector values, steps, and reads its
+    outputs; the connections are applied only after all components have stepped. So
+    over [t_i, t_i+1] the compensator sees k(t_i) (one step of delay), and over the
+    first step it sees 0 (connector values start at 0.0, not at the start values; the
+    FMU maps a zero vector to residual 0). Its rows are labelled with the start of
+    the step but hold the values at the end of it, and there is no row for the start
+    time. This module therefore (a) relabels the rows t_i -> t_i+1, (b) prepends the
+    t_0 row read from freshly initialised FMUs, (c) recomputes the residual from the
+    row's own k and k_hat (both at t_i: k_hat does not depend on the inputs). The
+    FMU's own residual in that row would be angle(k(t_i-1), k_hat(t_i)).
+    fmpy also ignores the ``ParameterBindings`` of the SSD (it parses them but only
+    applies a ``parameter_set`` passed to ``simulate_ssp``), so :func:`run_ssp`
+    reads the bindings back from the .ssp and passes them as that parameter set
+    (names prefixed with the component name, as fmpy expects).
+
+``container`` (:func:`build_container`, :func:`run_container`)
+    ``dist/NGSystem.fmu`` made by fmu-manipulation-toolbox's ``fmucontainer`` in
+    *sequential* mode with NGDrift listed first: the embedded FMUs step one after the
+    other, each with the outputs just computed by the previous ones (Gauss-Seidel, as
+    the driver), so no delay. (The toolbox's default, non-sequential mode would step
+    both with the previous step's outputs: a one-step delay as in the SSP master.)
+    It is run with ``fmpy.simulate_fmu``; the residual is recomputed from k and k_hat
+    all the same. Container variables: parameters ``NGDrift.<p>`` and
+    ``NGCompensator.<p>`` (``NGCompensator.method`` is an Integer 0..4), outputs
+    ``NGDrift.<output>`` and ``NGCompensator.<output>`` for every output of each FMU.
+
+Every engine returns the same structured array (:data:`COLUMNS`): ``time`` (s), ``k_x``,
+``k_y``, ``k_z`` (NGDrift's axis), ``k_hat_x``, ``k_hat_y``, ``k_hat_z``
+(NGCompensator's prediction) and ``residual`` (rad): the great-circle angle between the
+k and the k_hat of the same row, i.e. at the same instant t_i whatever the engine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+import tempfile
+import time as _time
+import xml.etree.ElementTree as ET
+import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ngfmu.reference import great_circle_angle
+from ngfmu.scenario import Scenario
+from ngfmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
+
+COLUMNS: tuple[str, ...] = ("time", "k_x", "k_y", "k_z", "k_hat_x", "k_hat_y", "k_hat_z",
+                            "residual")
+"""The columns of every engine's result (SI units: s, unit vectors, rad)."""
+
+AXIS = ("k_x", "k_y", "k_z")
+PREDICTION = ("k_hat_x", "k_hat_y", "k_hat_z")
+LINKS = tuple((f"k_{a}", f"k_meas_{a}") for a in "xyz")
+"""The connections NGDrift.k_<a> -> NGCompensator.k_meas_<a>."""
+
+SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+
+def _result(times: np.ndarray, k: np.ndarray, k_hat: np.ndarray) -> np.ndarray:
+    result = np.empty(len(times), dtype=[(name, float) for name in COLUMNS])
+    result["time"] = times
+    for j, name in enumerate(AXIS):
+        result[name] = k[:, j]
+    for j, name in enumerate(PREDICTION):
+        result[name] = k_hat[:, j]
+    result["residual"] = great_circle_angle(k, k_hat)
+    return result
+
+
+class Progress:
+    """A one-line progress report on stderr, refreshed at most every half second."""
+
+    def __init__(self, label: str, total: float, enabled: bool = True) -> None:
+        self.label = label
+        self.total = total
+        self.enabled = enabled
+        self._last = 0.0
+        self._shown = False
+
+    def update(self, t: float) -> None:
+        """Report that the run has reached time ``t`` (s)."""
+        now = _time.monotonic()
+        if not self.enabled or now - self._last < 0.5:
+            return
+        self._last = now
+        self._shown = True
+        print(f"\r{self.label}: t = {t / DAY:8.3f} d of {self.total / DAY:g} d "
+              f"({100 * t / self.total:5.1f} %)", end="", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        """Finish the line (only if something was shown)."""
+        if self.enabled and self._shown:
+            print(f"\r{self.label}: t = {self.total / DAY:8.3f} d of {self.total / DAY:g} d "
+                  "(100.0 %)", file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def run_driver(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
+    """Couple the two FMUs in Python, Gauss-Seidel; exact at the communication points."""
+    from ngfmu.driver import FmuInstance
+
+    fmu_dir = Path(fmu_dir)
+    times = np.asarray(scenario.times)
+    k = np.empty((len(times), 3))
+    k_hat = np.empty((len(times), 3))
+    report = Progress("driver", times[-1], progress)
+    with FmuInstance(fmu_dir / "NGDrift.fmu", instance_name="NGDrift") as plant, \
+            FmuInstance(fmu_dir / "NGCompensator.fmu", instance_name="NGCompensator") as comp:
+        plant.set_parameters(scenario.drift_parameters())
+        comp.set_parameters(scenario.compensator_parameters())
+        for fmu in (plant, comp):
+            fmu.slave.setupExperiment(tolerance=None, startTime=0.0, stopTime=float(times[-1]))
+            fmu.slave.enterInitializationMode()
+            fmu.slave.exitInitializationMode()
+        axis_vrs = plant.value_references(AXIS)
+        meas_vrs = comp.value_references([m for _, m in LINKS])
+        hat_vrs = comp.value_references(PREDICTION)
+        k[0] = plant.slave.getReal(axis_vrs)
+        comp.slave.setReal(meas_vrs, list(k[0]))
+        k_hat[0] = comp.slave.getReal(hat_vrs)
+        for i in range(1, len(times)):
+            h = times[i] - times[i - 1]
+            plant.slave.doStep(times[i - 1], h)
+            k[i] = plant.slave.getReal(axis_vrs)
+            comp.slave.setReal(meas_vrs, list(k[i]))
+            comp.slave.doStep(times[i - 1], h)
+            k_hat[i] = comp.slave.getReal(hat_vrs)
+            report.update(times[i])
+        for fmu in (plant, comp):
+            fmu.slave.terminate()
+    report.done()
+    return _result(times, k, k_hat)
+
+
+# --------------------------------------------------------------------------- SSP
+
+
+def _connector_type(spec: ModelSpec, name: str) -> str:
+    kind = spec.variable(name).type
+    return "Integer" if kind == "Enumeration" else kind
+
+
+def _parameter_names(spec: ModelSpec, values: dict[str, float]) -> list[str]:
+    return [v.name for v in spec.variables if v.causality == "parameter" and v.name in values]
+
+
+def _component(parent: ET.Element, spec: ModelSpec, values: dict[str, float]) -> None:
+    name = spec.identifier
+    comp = ET.SubElement(parent, f"{{{SSD_NS}}}Component", name=name, type=FMU_TYPE,
+                         source=f"resources/{name}.fmu")
+    connectors = ET.SubElement(comp, f"{{{SSD_NS}}}Connectors")
+    parameters = _parameter_names(spec, values)
+    for var in spec.variables:
+        if var.causality in ("input", "output") or var.name in parameters:
+            c = ET.SubElement(connectors, f"{{{SSD_NS}}}Connector", name=var.name,
+                              kind=var.causality)
+            attrs = {"unit": var.unit} if var.unit and var.type == "Real" else {}
+            ET.SubElement(c, f"{{{SSC_NS}}}{_connector_type(spec, var.name)}", **attrs)
+    bindings = ET.SubElement(comp, f"{{{SSD_NS}}}ParameterBindings")
+    binding = ET.SubElement(bindings, f"{{{SSD_NS}}}ParameterBinding")
+    holder = ET.SubElement(binding, f"{{{SSD_NS}}}ParameterValues")
+    pset = ET.SubElement(holder, f"{{{SSV_NS}}}ParameterSet", version="1.0",
+                         name=f"{name}-parameters")
+    plist = ET.SubElement(pset, f"{{{SSV_NS}}}Parameters")
+    for pname in parameters:
+        p = ET.SubElement(plist, f"{{{SSV_NS}}}Parameter", name=pname)
+        kind = _connector_type(spec, pname)
+        value = values[pname]
+        text = repr(float(value)) if kind == "Real" else str(int(value))
+        ET.SubElement(p, f"{{{SSV_NS}}}{kind}", value=text)
+
+
+def write_ssp(scenario: Scenario, fmu_dir: str | Path, path: str | Path) -> Path:
+    """Write the system as an SSP 1.0 archive at ``path`` and return the path.
+
+    SystemStructure.ssd holds both components (resources/NGDrift.fmu and
+    resources/NGCompensator.fmu), their connectors, the three connections
+    NGDrift.k_<a> -> NGCompensator.k_meas_<a>, the scenario's parameter values as
+    inline ParameterBindings/ParameterValues/ssv:ParameterSet, and a DefaultExperiment.
+    """
+    fmu_dir = Path(fmu_dir)
+    path = Path(path)
+    for prefix, uri in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS)):
+        ET.register_namespace(prefix, uri)
+    root = ET.Element(f"{{{SSD_NS}}}SystemStructureDescription", version="1.0",
+                      name="NGSystem", generationTool="ngfmu")
+    system = ET.SubElement(root, f"{{{SSD_NS}}}System", name="NGSystem",
+                           description="Non-contact gyro drift (NGDrift) measured by the "
+                           "onboard drift compensator (NGCompensator)")
+    elements = ET.SubElement(system, f"{{{SSD_NS}}}Elements")
+    _component(elements, NGDRIFT, scenario.drift_parameters())
+    _component(elements, NGCOMPENSATOR, scenario.compensator_parameters())
+    connections = ET.SubElement(system, f"{{{SSD_NS}}}Connections")
+    for start, end in LINKS:
+        ET.SubElement(connections, f"{{{SSD_NS}}}Connection", startElement="NGDrift",
+                      startConnector=start, endElement="NGCompensator", endConnector=end)
+    ET.SubElement(root, f"{{{SSD_NS}}}DefaultExperiment", startTime="0.0",
+                  stopTime=repr(float(scenario.times[-1])))
+    ET.indent(root)
+    xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("SystemStructure.ssd", xml)
+        for spec in (NGDRIFT, NGCOMPENSATOR):
+            archive.write(fmu_dir / f"{spec.identifier}.fmu", f"resources/{spec.identifier}.fmu")
+    return path
+
+
+def ssp_parameter_set(ssp: str | Path) -> object:
+    """The SSD's ParameterBindings as one fmpy ParameterSet named ``<component>.<name>``."""
+    from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
+
+    ssd = read_ssd(str(ssp))
+    merged = ParameterSet(name="bindings")
+    for component in find_components(ssd.system):
+        for binding in component.parameterBindings:
+            prefix = binding.prefix or ""
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    q = Parameter(name=f"{component.name}.{prefix}{p.name}")
+                    q.type, q.value, q.unit = p.type, p.value, p.unit
+                    merged.parameters.append(q)
+    return merged
+
+
+@contextmanager
+def _counting_steps(callback: Callable[[float], None]) -> Iterator[None]:
+    """Call ``callback(t_end)`` after each component step of fmpy's SSP master."""
+    import fmpy.ssp.simulation as ssp_simulation
+
+    original = ssp_simulation.do_step
+
+    def do_step(component: object, time: float, step_size: float) -> None:
+        original(component, time, step_size)
+        callback(time + step_size)
+
+    ssp_simulation.do_step = do_step
+    try:
+        yield
+    finally:
+        ssp_simulation.do_step = original
+
+
+def run_ssp(scenario: Scenario, fmu_dir: str | Path, ssp: str | Path | None = None,
+            progress: bool = False) -> np.ndarray:
+    """Run the system with fmpy's SSP master (writing the .ssp to ``ssp``, or a temp file).
+
+    The rows are realigned to the communication points (see the module docstring).
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+
+    times = np.asarray(scenario.times)
+    with tempfile.TemporaryDirectory(prefix="ngfmu-ssp-") as tmp:
+        path = write_ssp(scenario, fmu_dir, ssp or Path(tmp) / "NGSystem.ssp")
+        report = Progress("ssp", times[-1], progress)
+        with _counting_steps(report.update):
+            rows = simulate_ssp(str(path), start_time=0.0, stop_time=float(times[-1]),
+                                step_size=scenario.step_s, parameter_set=ssp_parameter_set(path))
+        report.done()
+    # fmpy accumulates time += h: guard against one extra step from rounding
+    rows = rows[: len(times) - 1]
+    if len(rows) != len(times) - 1:
+        raise RuntimeError(f"simulate_ssp made {len(rows)} steps, expected {len(times) - 1}")
+    initial = run_driver(_one_step(scenario), fmu_dir)[:1]
+    k = np.vstack([[initial[n][0] for n in AXIS],
+                   np.column_stack([rows[f"NGDrift.{n}"] for n in AXIS])])
+    k_hat = np.vstack([[initial[n][0] for n in PREDICTION],
+                       np.column_stack([rows[f"NGCompensator.{n}"] for n in PREDICTION])])
+    return _result(times, k, k_hat)
+
+
+def _one_step(scenario: Scenario) -> Scenario:
+    from dataclasses import replace
+
+    return replace(scenario, days=scenario.step_s / DAY)
+
+
+# --------------------------------------------------------------------------- container
+
+
+def container_description(step_s: float) -> dict:
+    """The fmucontainer JSON description of NGSystem.fmu (sequential, explicit wiring)."""
+    description: dict = {
+        "name": "NGSystem.fmu", "step_size": step_s, "sequential": True,
+        "auto_link": False, "auto_input": False, "auto_output": False,
+        "auto_parameter": False, "auto_local": False,
+        "fmu": ["NGDrift.fmu", "NGCompensator.fmu"],
+        "link": [["NGDrift.fmu", start, "NGCompensator.fmu", end] for start, end in LINKS],
+        "input": [], "output": [],
+    }
+    for spec in (NGDRIFT, NGCOMPENSATOR):
+        fmu = f"{spec.identifier}.fmu"
+        for var in spec.variables:
+            if var.causality == "parameter":
+                description["input"].append([f"{spec.identifier}.{var.name}", fmu, var.name])
+            elif var.causality == "output":
+                description["output"].append([fmu, var.name, f"{spec.identifier}.{var.name}"])
+    return description
+
+
+def build_container(fmu_dir: str | Path, out: str | Path, step_s: float = 600.0) -> Path:
+    """Make the container FMU ``out`` (e.g. dist/NGSystem.fmu) with ``fmucontainer``.
+
+    ``step_s`` is the container's internal (fixed) step; run it with communication steps
+    that are multiples of it.
+    """
+    fmu_dir = Path(fmu_dir)
+    out = Path(out)
+    exe = Path(sys.executable).with_name("fmucontainer")
+    command = [str(exe)] if exe.is_file() else [sys.executable, "-m",
+                                                 "fmu_manipulation_toolbox.cli.fmucontainer"]
+    with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
+        work = Path(tmp)
+        for spec in (NGDRIFT, NGCOMPENSATOR):
+            shutil.copy(fmu_dir / f"{spec.identifier}.fmu", work)
+        (work / "NGSystem.json").write_text(json.dumps(container_description(step_s), indent=1))
+        done = subprocess.run([*command, "-container", "NGSystem.json", "-fmu-directory", "."],
+                              cwd=work, capture_output=True, text=True, check=False)
+        built = work / "NGSystem.fmu"
+        if done.returncode != 0 or not built.is_file():
+            raise RuntimeError(f"fmucontainer failed ({done.returncode}):\n"
+                               f"{done.stdout}{done.stderr}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(built, out)
+    return out
+
+
+def container_start_values(scenario: Scenario) -> dict[str, float]:
+    """The container's parameter values for ``scenario``, by container variable name."""
+    values = {f"NGDrift.{n}": v for n, v in scenario.drift_parameters().items()}
+    values.update({f"NGCompensator.{n}": v for n, v in scenario.compensator_parameters().items()})
+    return values
+
+
+def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path | None = None,
+                  progress: bool = False) -> np.ndarray:
+    """Run the container FMU with fmpy (building it into a temp dir if ``container`` is None)."""
+    import fmpy
+
+    times = np.asarray(scenario.times)
+    with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
+        if container is None:
+            container = build_container(fmu_dir, Path(tmp) / "NGSystem.fmu", scenario.step_s)
+        report = Progress("container", times[-1], progress)
+
+        def step_finished(t: float, recorder: object) -> bool:
+            report.update(t)
+            return True
+
+        rows = fmpy.simulate_fmu(
+            str(container), start_time=0.0, stop_time=float(times[-1]),
+            output_interval=scenario.step_s, start_values=container_start_values(scenario),
+            output=[f"NGDrift.{n}" for n in AXIS] + [f"NGCompensator.{n}" for n in PREDICTION],
+            step_finished=step_finished, validate=False)
+        report.done()
+    if len(rows) != len(times) or not np.allclose(rows["time"], times, rtol=0, atol=1e-6):
+        raise RuntimeError(f"the container run gave {len(rows)} rows, expected {len(times)}")
+    k = np.column_stack([rows[f"NGDrift.{n}"] for n in AXIS])
+    k_hat = np.column_stack([rows[f"NGCompensator.{n}"] for n in PREDICTION])
+    return _result(times, k, k_hat)
+
+
+# --------------------------------------------------------------------------- scenario
+
+
+def run_engine(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
+    """Run ``scenario`` with its engine."""
+    engines = {"driver": run_driver, "ssp": run_ssp, "container": run_container}
+    return engines[scenario.engine](scenario, fmu_dir, progress=progress)
+
+
+def plot_axes(result: np.ndarray, path: str | Path, title: str) -> Path:
+    """True and predicted axis on the unit sphere and their (sigma, rho) tracks."""
+    from ngfmu import plots  # sets the Agg backend
+
+    plt = plots.plt
+    k = np.column_stack([result[n] for n in AXIS])
+    k_hat = np.column_stack([result[n] for n in PREDICTION])
+    fig = plt.figure(figsize=(12, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    u, v = np.mgrid[0 : 2 * np.pi : 37j, 0 : np.pi : 19j]
+    ax.plot_wireframe(np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v),
+                      color="0.85", linewidth=0.5)
+    ax.plot(*k.T, color="C0", linewidth=1.4, label="true axis k (NGDrift)")
+    ax.plot(*k_hat.T, color="C1", linewidth=1.0, linestyle="--",
+            label="predicted axis k_hat (NGCompensator)")
+    ax.scatter(*k[0], color="C2", s=30, label="start")
+    ax.set_xlabel(r"$\xi_1$")
+    ax.set_ylabel(r"$\xi_2$")
+    ax.set_zlabel(r"$\xi_3$ (Earth's axis)")
+    ax.set_box_aspect((1, 1, 1))
+    ax.legend(loc="upper left", fontsize="small")
+    ax.set_title("Axis on the unit sphere (inertial frame)")
+    track = fig.add_subplot(1, 2, 2)
+    for vec, style, label in ((k, "-", "true k"), (k_hat, "--", "predicted k_hat")):
+        rho = np.degrees(np.arctan2(np.hypot(vec[:, 0], vec[:, 1]), vec[:, 2]))
+        sigma = np.degrees(np.unwrap(np.arctan2(vec[:, 1], vec[:, 0])))
+        track.plot(sigma, rho, linestyle=style, label=label)
+    track.invert_yaxis()
+    track.set_xlabel(r"azimuth $\sigma$ (deg)")
+    track.set_ylabel(r"polar distance $\rho$ from the Earth's axis (deg)")
+    track.grid(True, alpha=0.4)
+    track.legend(fontsize="small")
+    track.set_title("Track of the axis tip")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_residual(result: np.ndarray, path: str | Path, title: str) -> Path:
+    """The residual (arcsec) against time (days)."""
+    from ngfmu import plots
+
+    plt = plots.plt
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.plot(result["time"] / DAY, result["residual"] * RAD_TO_ARCSEC, color="C3")
+    ax.set_xlabel("time (days)")
+    ax.set_ylabel("residual angle(k, k_hat) (arcsec)")
+    ax.grid(True, alpha=0.4)
+    ax.set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_scenario(scenario: Scenario, fmu_dir: str | Path, out_dir: str | Path,
+                 progress: bool = True) -> dict[str, Path]:
+    """Run ``scenario``; write out_dir/results.csv, axes.png and residual.png.
+
+    Returns the paths written, by kind ("csv", "axes", "residual").
+    """
+    from ngfmu.simulation import write_csv
+
+    out_dir = Path(out_dir)
+    result = run_engine(scenario, fmu_dir, progress=progress)
+    title = (f"{scenario.name}: method {scenario.method}, engine {scenario.engine}, "
+             f"{scenario.days:g} d, step {scenario.step_s:g} s")
+    return {
+        "csv": write_csv(result, out_dir / "results.csv"),
+        "axes": plot_axes(result, out_dir / "axes.png", title),
+        "residual": plot_residual(result, out_dir / "residual.png", title),
+    }
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``ngfmu system SCENARIO.toml --out DIR``."""
+    from ngfmu import build
+
+    parser.add_argument("scenario", type=Path, help="the TOML scenario file")
+    parser.add_argument("--out", type=Path, default=Path("out/system"),
+                        help="folder for results.csv and the plots (default: %(default)s)")
+    parser.add_argument("--dist", type=Path, default=build.DEFAULT_DIST,
+                        help="folder with NGDrift.fmu and NGCompensator.fmu "
+                        "(default: %(default)s)")
+    parser.add_argument("--engine", choices=("ssp", "container", "driver"),
+                        help="override the scenario's [run] engine")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress line on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``ngfmu system``: 0 on success, 1 if the FMUs are missing, 2 on a bad scenario."""
+    from dataclasses import replace
+
+    from ngfmu.scenario import ScenarioError, load_scenario
+
+    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu")
+               if not (args.dist / n).is_file()]
+    if missing:
+        print(f"error: {', '.join(missing)} not in {args.dist}; "
+              "run 'ngfmu build' first", file=sys.stderr)
+        return 1
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.engine:
+        scenario = replace(scenario, engine=args.engine)
+    written = run_scenario(scenario, args.dist, args.out,
+                           progress=not args.quiet)
+    final = np.genfromtxt(written["csv"], delimiter=",", names=True)[-1]
+    print(f"{scenario.name}: engine {scenario.engine}, method {scenario.method}, "
+          f"{scenario.n_steps} steps of {scenario.step_s:g} s; final residual "
+          f"{final['residual'] * RAD_TO_ARCSEC:.6g} arcsec "
+          f"({math.degrees(final['residual']):.3g} deg)")
+    for path in written.values():
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,163 @@
+"""The gyro + compensator system: scenario files and the three coupling engines."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from ngfmu import system
+from ngfmu.scenario import Scenario, ScenarioError, load_scenario
+from ngfmu.variables import DAY
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ENGINES = ("driver", "ssp", "container")
+
+AGREEMENT = 1e-14
+"""Largest |difference| allowed between engines in k and k_hat (observed: 0, bit-identical)."""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("[site]\nlatitude_deg = 95\n", "[site] latitude_deg = 95: must be in [-90, 90]"),
+    ("[axis]\nrho0_deg = -1\n", "[axis] rho0_deg = -1: must be in [0, 180]"),
+    ("[gyro]\nm11 = 1.5\n", "[gyro] m11 = 1.5: must be in [-1, 1]"),
+    ("[compensator]\nm22 = -2\n", "[compensator] m22 = -2: must be in [-1, 1]"),
+    ("[compensator]\nmethod = 'exact'\n", "[compensator] method = 'exact': must be one of"),
+    ("[run]\ndays = 0\n", "[run] days = 0: must be > 0"),
+    ("[run]\nstep_s = -600\n", "[run] step_s = -600: must be > 0"),
+    ("[run]\ndays = 1\nstep_s = 90000\n", "[run] step_s = 90000: must be at most"),
+    ("[run]\nengine = 'fmpy'\n", "[run] engine = 'fmpy': must be one of ssp | container"),
+    ("[run]\ndays = 'three'\n", "[run] days = 'three': must be a number"),
+    ("[site]\nlatitude = 45\n", "[site] unknown key 'latitude'"),
+    ("[plant]\nm11 = 0.01\n", "unknown table [plant]"),
+    ("[site\n", "not valid TOML"),
+])
+def test_scenario_errors_name_the_key(tmp_path, text, message):
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(_write(tmp_path, text))
+    assert message in str(error.value)
+
+
+def test_scenario_defaults_and_examples(tmp_path):
+    empty = load_scenario(_write(tmp_path, ""))
+    assert empty == Scenario(name="scenario")
+    partial = load_scenario(_write(tmp_path, "[gyro]\nm21 = 0.05\n"))
+    assert partial.compensator["m21"] == 0.05  # the estimates default to the true values
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        scenario = load_scenario(path)
+        assert scenario.name == path.stem
+    assert {p.stem for p in EXAMPLES.glob("*.toml")} >= {
+        "well_calibrated", "miscalibrated", "settles_at_pole"}
+
+
+def test_communication_points_cover_the_run():
+    scenario = Scenario(days=1.0, step_s=7000.0)
+    assert scenario.n_steps == 13
+    assert scenario.times[-1] >= DAY > scenario.times[-2]
+
+
+@pytest.fixture(scope="module")
+def well_calibrated() -> Scenario:
+    return replace(load_scenario(EXAMPLES / "well_calibrated.toml"), days=2.0)
+
+
+@pytest.fixture(scope="module")
+def results(well_calibrated, fmu_dir) -> dict[str, np.ndarray]:
+    return {engine: system.run_engine(replace(well_calibrated, engine=engine), fmu_dir)
+            for engine in ENGINES}
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_each_engine_runs_two_days(results, well_calibrated, engine):
+    result = results[engine]
+    assert result.dtype.names == system.COLUMNS
+    np.testing.assert_array_equal(result["time"], well_calibrated.times)
+    assert result["time"][-1] == 2 * DAY
+    k = np.column_stack([result[n] for n in system.AXIS])
+    np.testing.assert_allclose(np.linalg.norm(k, axis=1), 1.0, atol=1e-14)
+    # the axis has drifted, the well-calibrated compensator follows it within seconds of arc
+    assert result["residual"][0] == 0.0
+    assert np.max(result["residual"]) < math.radians(10 / 3600)
+    assert system.great_circle_angle(k[:1], k[-1:])[0] > math.radians(1.0)
+
+
+@pytest.mark.parametrize("engine", ["ssp", "container"])
+def test_engines_agree_with_the_driver(results, engine):
+    for name in (*system.AXIS, *system.PREDICTION, "residual"):
+        difference = np.max(np.abs(results[engine][name] - results["driver"][name]))
+        assert difference <= AGREEMENT, (engine, name, difference)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_residual_is_the_angle_of_the_row(results, engine):
+    result = results[engine]
+    k = np.column_stack([result[n] for n in system.AXIS])
+    k_hat = np.column_stack([result[n] for n in system.PREDICTION])
+    # an independent formula: the chord |k - k_hat| = 2 sin(angle / 2) of unit vectors
+    chord = np.linalg.norm(k - k_hat, axis=1)
+    np.testing.assert_allclose(result["residual"], 2 * np.arcsin(chord / 2),
+                               rtol=1e-9, atol=1e-15)
+
+
+def test_ssp_master_delays_the_measurement_by_one_step(well_calibrated, fmu_dir, tmp_path):
+    """What run_ssp corrects: fmpy's Jacobi master feeds the compensator k(t_i - h)."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    scenario = replace(well_calibrated, days=0.5, step_s=3600.0)
+    path = system.write_ssp(scenario, fmu_dir, tmp_path / "NGSystem.ssp")
+    rows = simulate_ssp(str(path), start_time=0.0, stop_time=scenario.times[-1],
+                        step_size=scenario.step_s, parameter_set=system.ssp_parameter_set(path))
+    reference = system.run_driver(scenario, fmu_dir)
+    k = np.column_stack([reference[n] for n in system.AXIS])
+    k_hat = np.column_stack([reference[n] for n in system.PREDICTION])
+    own = rows["NGCompensator.residual"]  # row i: end of step i, i.e. t_(i+1)
+    assert own[0] == 0.0  # over the first step the input is the zero vector
+    np.testing.assert_allclose(own[1:], system.great_circle_angle(k[1:-1], k_hat[2:]),
+                               rtol=1e-12, atol=1e-16)
+
+
+def test_numerical_method_with_exact_coefficients(well_calibrated, fmu_dir):
+    scenario = replace(well_calibrated, method="numerical", engine="driver")
+    result = system.run_engine(scenario, fmu_dir)
+    assert np.max(result["residual"]) <= 1e-12
+
+
+def test_ssp_holds_the_parameter_bindings(fmu_dir, tmp_path):
+    scenario = Scenario(gyro={"m11": 0.02, "m12": 0.0, "m21": -0.01, "m22": 0.005},
+                        compensator={"m11": 0.019, "m12": 0.0, "m21": -0.01, "m22": 0.005},
+                        method="improved", latitude_deg=-30.0)
+    path = system.write_ssp(scenario, fmu_dir, tmp_path / "NGSystem.ssp")
+    values = {p.name: p.value for p in system.ssp_parameter_set(path).parameters}
+    assert float(values["NGDrift.m11"]) == 0.02
+    assert float(values["NGCompensator.m11"]) == 0.019
+    assert float(values["NGCompensator.latitude"]) == math.radians(-30.0)
+    assert int(values["NGCompensator.method"]) == 2
+
+
+def test_container_passes_fmpy_validation(fmu_dir, tmp_path):
+    container = system.build_container(fmu_dir, tmp_path / "NGSystem.fmu")
+    assert validate_fmu(str(container)) == []
+    names = {v.name for v in fmpy.read_model_description(str(container)).modelVariables}
+    assert {"NGDrift.m11", "NGCompensator.method", "NGDrift.k_x", "NGCompensator.k_hat_x",
+            "NGCompensator.residual"} <= names
+
+
+def test_run_scenario_writes_csv_and_plots(fmu_dir, tmp_path):
+    scenario = Scenario(days=0.25, step_s=1800.0, engine="driver", name="short")
+    written = system.run_scenario(scenario, fmu_dir, tmp_path / "out", progress=False)
+    table = np.genfromtxt(written["csv"], delimiter=",", names=True)
+    assert table.dtype.names == system.COLUMNS
+    assert len(table) == scenario.n_steps + 1
+    for kind in ("axes", "residual"):
+        assert written[kind].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
