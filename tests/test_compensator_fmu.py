@@ -208,3 +208,22 @@ def test_error_orders(compensator, drift, method, order):
     large = _grid_errors(compensator, drift, method, 0.01, days=(1,))[1]
     measured = math.log(large / small) / math.log(0.01 / 0.003)
     assert measured == pytest.approx(order, abs=0.25)
+
+
+@pytest.mark.parametrize("expected", [1, 2, 3, 4])
+def test_the_four_regimes_against_long_runs_of_the_full_model(compensator, drift, expected):
+    """The paper's section 3 table: where (3.1) sends the axis, the full model goes too."""
+    from ngfmu.paper import REGIME_CASES
+
+    parameters = REGIME_CASES[expected]
+    result, _ = predict(compensator, parameters, "first", days=1)
+    assert set(result["regime"]) == {expected}
+    mu_star = float(result["mu_star"][0])
+    truth = drift.run(parameters, stop_time=30 * DAY, output_interval=DAY, outputs=["rho"])
+    rho = np.degrees(truth["rho"])
+    mu0 = math.cos(parameters["rho0"])
+    target = {1: 0.0, 2: 180.0, 3: math.degrees(math.acos(mu_star)),
+              4: 0.0 if mu0 > mu_star else 180.0}[expected]
+    # the axis approaches the target (up to the daily cone of a few degrees at a pole)
+    assert abs(rho[-1] - target) < 5.0
+    assert abs(rho[-1] - target) < 0.25 * abs(rho[0] - target)
