@@ -1,4 +1,4 @@
-"""The ``ngfmu`` command line: ``build``, ``simulate``, ``system``, ``bench``, ``accuracy``."""
+"""The ngfmu command line: build, simulate, system, paper, montecarlo, bench, accuracy."""
 
 from __future__ import annotations
 
@@ -135,6 +135,12 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--out", type=Path, default=Path("out/paper"),
                    help="folder for fig1.png ... fig5.png and report.md")
     f.set_defaults(run=_paper)
+
+    from ngfmu import montecarlo
+
+    c = commands.add_parser("montecarlo", help="Monte Carlo error budget of a scenario on dask")
+    montecarlo.add_arguments(c)
+    c.set_defaults(run=montecarlo.run)
     return root
 
 

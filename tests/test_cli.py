@@ -39,3 +39,20 @@ def test_build_command_writes_fmu(tmp_path, capsys):
     assert main(["build", "--dist", str(tmp_path), "--model", "NGDrift"]) == 0
     assert (tmp_path / "NGDrift.fmu").is_file()
     assert "wrote" in capsys.readouterr().out
+
+
+def test_montecarlo_command_writes_the_budget(fmu_dir, tmp_path, capsys):
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "montecarlo.toml"
+    study = tmp_path / "study.toml"
+    study.write_text(example.read_text().replace("days = 30.0", "days = 2.0")
+                     .replace("batch_size = 500", "batch_size = 20"))
+    code = main(["montecarlo", str(study), "--runs", "40", "--out", str(tmp_path / "mc"),
+                 "--dist", str(fmu_dir), "--workers", "1", "--quiet"])
+    assert code == 0
+    assert "runs/s" in capsys.readouterr().out
+    percentiles = np.genfromtxt(tmp_path / "mc" / "percentiles.csv", delimiter=",", names=True)
+    assert len(percentiles) == 49
+    assert (percentiles["p50_arcsec"] <= percentiles["p95_arcsec"]).all()
+    assert len(np.genfromtxt(tmp_path / "mc" / "summary.csv", delimiter=",", names=True)) == 40

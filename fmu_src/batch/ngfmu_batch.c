@@ -1,0 +1,327 @@
+/*
+ * Batch runner of the gyro + compensator system for Monte Carlo runs (ngfmu.montecarlo).
+ *
+ * Loads the linux64 binaries of NGDrift and NGCompensator with dlopen (RTLD_LOCAL: both
+ * export the same fmi2* names), instantiates one instance of each in an opaque handle and
+ * reuses them across samples and calls with fmi2Reset. For each sample: reset, set the
+ * parameters, initialise, then step both in lock-step (Gauss-Seidel, as
+ * ngfmu.system.run_driver: plant step t_i -> t_i+1, k(t_i+1) set as k_meas, compensator
+ * step t_i -> t_i+1) and write the great-circle angle between k and k_hat,
+ * atan2(|k x k_hat|, k . k_hat), at every output point into the caller's array.
+ *
+ * Every function returns 0 on success and nonzero on failure, with a message in the
+ * caller's buffer (the FMU's last logged message appended when there is one). A handle
+ * whose instances failed is re-instantiated on the next sample.
+ *
+ * Not thread-safe per handle: use one handle per thread.
+ */
+#define _POSIX_C_SOURCE 200809L
+
+#include <dlfcn.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2FunctionTypes.h"
+
+#if defined(__GNUC__)
+#define NGB_EXPORT __attribute__((visibility("default")))
+#define NGB_PRINTF(a, b) __attribute__((format(printf, a, b)))
+#else
+#define NGB_EXPORT
+#define NGB_PRINTF(a, b)
+#endif
+
+#define NGB_MESSAGE_SIZE 1024
+
+/* The value references the caller passes, in this order (ngb_open's vrs array). */
+enum {
+    VR_D_M11, VR_D_M12, VR_D_M21, VR_D_M22, VR_D_LATITUDE, VR_D_RHO0, VR_D_SIGMA0,
+    VR_D_KX, VR_D_KY, VR_D_KZ,
+    VR_C_M11, VR_C_M12, VR_C_M21, VR_C_M22, VR_C_LATITUDE, VR_C_RHO0, VR_C_SIGMA0,
+    VR_C_METHOD,
+    VR_C_KMX, VR_C_KMY, VR_C_KMZ,
+    VR_C_KHX, VR_C_KHY, VR_C_KHZ,
+    NGB_N_VRS
+};
+
+#define FMI2_USED_FUNCTIONS(X)                                                                 \
+    X(Instantiate) X(FreeInstance) X(SetupExperiment) X(EnterInitializationMode)              \
+    X(ExitInitializationMode) X(Terminate) X(Reset) X(GetReal) X(SetReal) X(SetInteger)       \
+    X(DoStep)
+
+#define DECLARE_MEMBER(name) fmi2##name##TYPE *name;
+typedef struct {
+    FMI2_USED_FUNCTIONS(DECLARE_MEMBER)
+} Fmi2;
+#undef DECLARE_MEMBER
+
+/* What the logger keeps: the last message and its status. */
+typedef struct {
+    char text[NGB_MESSAGE_SIZE];
+    int status;
+} LastMessage;
+
+typedef struct {
+    void *library;
+    Fmi2 fmi;
+    char *guid;
+    const char *name;
+    fmi2Component component;
+    int fresh; /* instantiated and never run: no fmi2Reset needed */
+    LastMessage last;
+    fmi2CallbackFunctions callbacks;
+} Model;
+
+typedef struct NgbHandle {
+    Model plant, comp;
+    fmi2ValueReference vr[NGB_N_VRS];
+} NgbHandle;
+
+typedef void (*GenericFunction)(void);
+
+NGB_EXPORT int ngb_open(const char *plant_binary, const char *plant_guid, const char *comp_binary,
+                        const char *comp_guid, const unsigned int *vrs, NgbHandle **out,
+                        char *message, size_t message_size);
+NGB_EXPORT void ngb_close(NgbHandle *handle);
+NGB_EXPORT int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_estimate,
+                       const int *method, const double *latitude, const double *rho0,
+                       const double *sigma0, double h, size_t n_steps, size_t output_every,
+                       double *residual, char *message, size_t message_size);
+
+static void report(char *message, size_t size, const char *format, ...) NGB_PRINTF(3, 4);
+
+static void report(char *message, size_t size, const char *format, ...) {
+    va_list args;
+    if (!message || size == 0) return;
+    va_start(args, format);
+    vsnprintf(message, size, format, args);
+    va_end(args);
+}
+
+/* The FMI logger: formats the variadic message (the FMUs pass "%s" and the text) and
+ * keeps it as the instance's last message. */
+static void logger(fmi2ComponentEnvironment environment, fmi2String instance_name,
+                   fmi2Status status, fmi2String category, fmi2String message, ...) {
+    LastMessage *last = environment;
+    char text[NGB_MESSAGE_SIZE];
+    va_list args;
+    if (!last) return;
+    va_start(args, message);
+    if (message) {
+        vsnprintf(text, sizeof text, message, args);
+    } else {
+        text[0] = '\0';
+    }
+    va_end(args);
+    snprintf(last->text, sizeof last->text, "%s [%s]: %s", instance_name ? instance_name : "?",
+             category ? category : "?", text);
+    last->status = (int)status;
+}
+
+static GenericFunction resolve(void *library, const char *name) {
+    GenericFunction function = NULL;
+    void *address = dlsym(library, name);
+    if (address) memcpy(&function, &address, sizeof function);
+    return function;
+}
+
+static void unload(Model *model) {
+    if (model->component) model->fmi.FreeInstance(model->component);
+    model->component = NULL;
+    if (model->library) dlclose(model->library);
+    model->library = NULL;
+    free(model->guid);
+    model->guid = NULL;
+}
+
+static int instantiate(Model *model, char *message, size_t size) {
+    model->last.text[0] = '\0';
+    model->last.status = fmi2OK;
+    model->component = model->fmi.Instantiate(model->name, fmi2CoSimulation, model->guid, NULL,
+                                              &model->callbacks, fmi2False, fmi2False);
+    if (!model->component) {
+        report(message, size, "fmi2Instantiate of %s failed: %s", model->name,
+               model->last.text[0] ? model->last.text : "(no message)");
+        return 1;
+    }
+    model->fresh = 1;
+    return 0;
+}
+
+static int load(Model *model, const char *name, const char *binary, const char *guid,
+                char *message, size_t size) {
+    int missing = 0;
+    model->name = name;
+    model->library = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
+    if (!model->library) {
+        report(message, size, "dlopen(\"%s\") failed: %s", binary, dlerror());
+        return 1;
+    }
+#define RESOLVE(fn)                                                                            \
+    model->fmi.fn = (fmi2##fn##TYPE *)resolve(model->library, "fmi2" #fn);                    \
+    if (!model->fmi.fn) missing = 1;
+    FMI2_USED_FUNCTIONS(RESOLVE)
+#undef RESOLVE
+    if (missing) {
+        report(message, size, "%s does not export every FMI 2.0 function the runner uses", binary);
+        return 1;
+    }
+    model->guid = malloc(strlen(guid) + 1);
+    if (!model->guid) {
+        report(message, size, "out of memory");
+        return 1;
+    }
+    strcpy(model->guid, guid);
+    model->callbacks.logger = logger;
+    model->callbacks.allocateMemory = calloc;
+    model->callbacks.freeMemory = free;
+    model->callbacks.stepFinished = NULL;
+    model->callbacks.componentEnvironment = &model->last;
+    return instantiate(model, message, size);
+}
+
+int ngb_open(const char *plant_binary, const char *plant_guid, const char *comp_binary,
+             const char *comp_guid, const unsigned int *vrs, NgbHandle **out, char *message,
+             size_t message_size) {
+    NgbHandle *handle;
+    if (!plant_binary || !plant_guid || !comp_binary || !comp_guid || !vrs || !out) {
+        report(message, message_size, "ngb_open: a required argument is NULL");
+        return 1;
+    }
+    *out = NULL;
+    handle = calloc(1, sizeof *handle);
+    if (!handle) {
+        report(message, message_size, "ngb_open: out of memory");
+        return 1;
+    }
+    for (size_t i = 0; i < NGB_N_VRS; i++) handle->vr[i] = (fmi2ValueReference)vrs[i];
+    if (load(&handle->plant, "NGDrift", plant_binary, plant_guid, message, message_size) ||
+        load(&handle->comp, "NGCompensator", comp_binary, comp_guid, message, message_size)) {
+        ngb_close(handle);
+        return 1;
+    }
+    *out = handle;
+    return 0;
+}
+
+void ngb_close(NgbHandle *handle) {
+    if (!handle) return;
+    unload(&handle->plant);
+    unload(&handle->comp);
+    free(handle);
+}
+
+/* 0 if status is fmi2OK; else the message names the call, the sample and the FMU's log. */
+static int failed(fmi2Status status, Model *model, const char *call, size_t sample,
+                  char *message, size_t size) {
+    if (status == fmi2OK) return 0;
+    report(message, size, "sample %zu: %s of %s returned status %d: %s", sample, call,
+           model->name, (int)status, model->last.text[0] ? model->last.text : "(no message)");
+    /* The instance may be in the error state: start afresh next time. */
+    model->fmi.FreeInstance(model->component);
+    model->component = NULL;
+    return 1;
+}
+
+static int prepare(Model *model, size_t sample, char *message, size_t size) {
+    if (!model->component && instantiate(model, message, size)) return 1;
+    if (!model->fresh &&
+        failed(model->fmi.Reset(model->component), model, "fmi2Reset", sample, message, size))
+        return 1;
+    model->fresh = 0;
+    model->last.text[0] = '\0';
+    return 0;
+}
+
+static double angle(const double a[3], const double b[3]) {
+    double cx = a[1] * b[2] - a[2] * b[1];
+    double cy = a[2] * b[0] - a[0] * b[2];
+    double cz = a[0] * b[1] - a[1] * b[0];
+    return atan2(sqrt(cx * cx + cy * cy + cz * cz), a[0] * b[0] + a[1] * b[1] + a[2] * b[2]);
+}
+
+#define CHECK(model, call, what)                                                               \
+    do {                                                                                       \
+        if (failed((call), (model), (what), s, message, message_size)) return 2;               \
+    } while (0)
+
+int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_estimate,
+            const int *method, const double *latitude, const double *rho0, const double *sigma0,
+            double h, size_t n_steps, size_t output_every, double *residual, char *message,
+            size_t message_size) {
+    if (!handle || !m_true || !m_estimate || !method || !latitude || !rho0 || !sigma0 ||
+        !residual) {
+        report(message, message_size, "ngb_run: a required argument is NULL");
+        return 1;
+    }
+    if (!(h > 0.0) || !isfinite(h) || n_steps == 0 || output_every == 0 ||
+        n_steps % output_every != 0) {
+        report(message, message_size,
+               "ngb_run: need h > 0 (got %g), n_steps > 0 (got %zu) and output_every > 0 "
+               "dividing n_steps (got %zu)", h, n_steps, output_every);
+        return 1;
+    }
+    const fmi2ValueReference *vr = handle->vr;
+    const fmi2ValueReference plant_par[7] = {vr[VR_D_M11], vr[VR_D_M12], vr[VR_D_M21],
+                                             vr[VR_D_M22], vr[VR_D_LATITUDE], vr[VR_D_RHO0],
+                                             vr[VR_D_SIGMA0]};
+    const fmi2ValueReference comp_par[7] = {vr[VR_C_M11], vr[VR_C_M12], vr[VR_C_M21],
+                                            vr[VR_C_M22], vr[VR_C_LATITUDE], vr[VR_C_RHO0],
+                                            vr[VR_C_SIGMA0]};
+    const fmi2ValueReference *axis = &vr[VR_D_KX], *meas = &vr[VR_C_KMX], *hat = &vr[VR_C_KHX];
+    const size_t n_out = n_steps / output_every + 1;
+    const double stop_time = (double)n_steps * h;
+    Model *plant = &handle->plant, *comp = &handle->comp;
+
+    for (size_t s = 0; s < n; s++) {
+        double values[7], k[3], k_hat[3];
+        double *row = residual + s * n_out;
+        fmi2Integer method_value = method[s];
+        if (prepare(plant, s, message, message_size) || prepare(comp, s, message, message_size))
+            return 2;
+        values[4] = latitude[s];
+        values[5] = rho0[s];
+        values[6] = sigma0[s];
+        memcpy(values, m_true + 4 * s, 4 * sizeof *values);
+        CHECK(plant, plant->fmi.SetReal(plant->component, plant_par, 7, values),
+              "fmi2SetReal (parameters)");
+        memcpy(values, m_estimate + 4 * s, 4 * sizeof *values);
+        CHECK(comp, comp->fmi.SetReal(comp->component, comp_par, 7, values),
+              "fmi2SetReal (parameters)");
+        CHECK(comp, comp->fmi.SetInteger(comp->component, &vr[VR_C_METHOD], 1, &method_value),
+              "fmi2SetInteger (method)");
+        CHECK(plant, plant->fmi.SetupExperiment(plant->component, fmi2False, 0.0, 0.0, fmi2True,
+                                                stop_time), "fmi2SetupExperiment");
+        CHECK(comp, comp->fmi.SetupExperiment(comp->component, fmi2False, 0.0, 0.0, fmi2True,
+                                              stop_time), "fmi2SetupExperiment");
+        CHECK(plant, plant->fmi.EnterInitializationMode(plant->component),
+              "fmi2EnterInitializationMode");
+        CHECK(plant, plant->fmi.ExitInitializationMode(plant->component),
+              "fmi2ExitInitializationMode");
+        CHECK(comp, comp->fmi.EnterInitializationMode(comp->component),
+              "fmi2EnterInitializationMode");
+        CHECK(comp, comp->fmi.ExitInitializationMode(comp->component),
+              "fmi2ExitInitializationMode");
+        CHECK(plant, plant->fmi.GetReal(plant->component, axis, 3, k), "fmi2GetReal (k)");
+        CHECK(comp, comp->fmi.GetReal(comp->component, hat, 3, k_hat), "fmi2GetReal (k_hat)");
+        row[0] = angle(k, k_hat);
+        for (size_t i = 1; i <= n_steps; i++) {
+            double t = (double)(i - 1) * h;
+            CHECK(plant, plant->fmi.DoStep(plant->component, t, h, fmi2True), "fmi2DoStep");
+            CHECK(plant, plant->fmi.GetReal(plant->component, axis, 3, k), "fmi2GetReal (k)");
+            CHECK(comp, comp->fmi.SetReal(comp->component, meas, 3, k), "fmi2SetReal (k_meas)");
+            CHECK(comp, comp->fmi.DoStep(comp->component, t, h, fmi2True), "fmi2DoStep");
+            if (i % output_every == 0) {
+                CHECK(comp, comp->fmi.GetReal(comp->component, hat, 3, k_hat),
+                      "fmi2GetReal (k_hat)");
+                row[i / output_every] = angle(k, k_hat);
+            }
+        }
+        CHECK(plant, plant->fmi.Terminate(plant->component), "fmi2Terminate");
+        CHECK(comp, comp->fmi.Terminate(comp->component), "fmi2Terminate");
+    }
+    return 0;
+}
