@@ -57,13 +57,19 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fmus_present(dist: Path) -> bool:
+    """Whether both FMUs are in ``dist``; says what to do when not."""
+    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu") if not (dist / n).is_file()]
+    if missing:
+        print(f"error: {', '.join(missing)} not in {dist}; run 'ngfmu build' first",
+              file=sys.stderr)
+    return not missing
+
+
 def _accuracy(args: argparse.Namespace) -> int:
     from ngfmu.accuracy import run
 
-    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu") if not (args.dist / n).is_file()]
-    if missing:
-        print(f"error: {', '.join(missing)} not in {args.dist}; run 'ngfmu build' first",
-              file=sys.stderr)
+    if not _fmus_present(args.dist):
         return 1
     print(f"wrote {run(args.dist, args.out)}")
     return 0
@@ -72,10 +78,7 @@ def _accuracy(args: argparse.Namespace) -> int:
 def _paper(args: argparse.Namespace) -> int:
     from ngfmu.paper import reproduce
 
-    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu") if not (args.dist / n).is_file()]
-    if missing:
-        print(f"error: {', '.join(missing)} not in {args.dist}; run 'ngfmu build' first",
-              file=sys.stderr)
+    if not _fmus_present(args.dist):
         return 1
     print(f"wrote {reproduce(args.dist, args.out)}")
     return 0

@@ -64,8 +64,8 @@ from ngfmu.scenario import (
     COEFFICIENTS,
     Scenario,
     ScenarioError,
+    read_toml,
     scenario_from_dict,
-    tomllib,
 )
 from ngfmu.variables import DAY, MODELS, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
 
@@ -141,15 +141,7 @@ def study_from_dict(data: dict[str, Any], name: str = "scenario"
 
 def load_study(path: str | Path) -> tuple[Scenario, MonteCarloConfig]:
     """Read the TOML scenario at ``path`` with its ``[montecarlo]`` table."""
-    path = Path(path)
-    try:
-        with path.open("rb") as file:
-            data = tomllib.load(file)
-    except OSError as error:
-        raise ScenarioError(f"cannot read {path}: {error.strerror or error}") from error
-    except tomllib.TOMLDecodeError as error:
-        raise ScenarioError(f"{path}: not valid TOML: {error}") from error
-    return study_from_dict(data, name=path.stem)
+    return study_from_dict(read_toml(path), name=Path(path).stem)
 
 
 # --------------------------------------------------------------------------- sampling

@@ -146,9 +146,15 @@ def _choice(table: str, key: str, value: Any, choices: tuple[str, ...]) -> str:
     return value
 
 
+OTHER_TABLES = ("montecarlo",)
+"""Tables that other readers check (ngfmu.montecarlo); a single run ignores them."""
+
+
 def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
     """Check the tables of a parsed TOML document and build the :class:`Scenario`."""
     for table, content in data.items():
+        if table in OTHER_TABLES:
+            continue
         if table not in _SCHEMA:
             raise ScenarioError(f"unknown table [{table}]; tables: "
                                 + ", ".join(f"[{t}]" for t in _SCHEMA))
@@ -183,14 +189,18 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario
     )
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and check the TOML scenario at ``path``; raises :class:`ScenarioError`."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of the TOML file at ``path``; raises :class:`ScenarioError`."""
     path = Path(path)
     try:
         with path.open("rb") as file:
-            data = tomllib.load(file)
+            return tomllib.load(file)
     except OSError as error:
         raise ScenarioError(f"cannot read {path}: {error.strerror or error}") from error
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"{path}: not valid TOML: {error}") from error
-    return scenario_from_dict(data, name=path.stem)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and check the TOML scenario at ``path``; raises :class:`ScenarioError`."""
+    return scenario_from_dict(read_toml(path), name=Path(path).stem)
