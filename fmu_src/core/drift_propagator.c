@@ -1,6 +1,18 @@
 #include "drift_propagator.h"
 
 #include <math.h>
+#include <stdio.h>
+
+double drift_usable_tolerance(double requested, char *note, size_t size) {
+    const double tol = requested < DRIFT_TOLERANCE_FLOOR     ? DRIFT_TOLERANCE_FLOOR
+                       : requested > DRIFT_TOLERANCE_CEILING ? DRIFT_TOLERANCE_CEILING
+                                                             : requested;
+    if (size > 0) note[0] = '\0';
+    if (tol != requested && size > 0)
+        snprintf(note, size, "tolerance %g is outside [%g, %g]; using %g", requested, DRIFT_TOLERANCE_FLOOR,
+                 DRIFT_TOLERANCE_CEILING, tol);
+    return tol;
+}
 
 Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
                                    double tolerance) {
@@ -20,8 +32,10 @@ static void fill_sample(const DriftPropagator *p, const double k_raw[3], double 
 
 Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out) {
     if (!isfinite(tau)) return DOP853_BAD_ARGUMENT;
+    if (tau - p->ode.t > DRIFT_MAX_STEPS_PER_SAMPLE * DRIFT_MAX_STEP) return DOP853_TOO_MANY_STEPS;
     /* far more steps than any accepted parameter set needs: a bound, not a hang */
-    const double budget = DRIFT_STEPS_PER_TAU * (tau - p->ode.t) + DRIFT_MIN_STEP_BUDGET;
+    const double budget = fmin(DRIFT_STEPS_PER_TAU * (tau - p->ode.t) + DRIFT_MIN_STEP_BUDGET,
+                               DRIFT_MAX_STEPS_PER_SAMPLE);
     for (double taken = 0; p->ode.t < tau; taken++) {
         if (taken > budget) return DOP853_TOO_MANY_STEPS;
         Dop853Status status = dop853_step(&p->ode, drift_rhs, &p->field);

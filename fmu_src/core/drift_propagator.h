@@ -6,6 +6,8 @@
 #ifndef DRIFT_PROPAGATOR_H
 #define DRIFT_PROPAGATOR_H
 
+#include <stddef.h>
+
 #include "dop853.h"
 #include "drift_field.h"
 
@@ -28,6 +30,17 @@ typedef struct {
  * than 1e-2 in tau, so this leaves a margin of 100. */
 #define DRIFT_STEPS_PER_TAU 1e4
 #define DRIFT_MIN_STEP_BUDGET 1e5
+/* Absolute work bound of one sample call, whatever tau (under a second at -O2). A span
+ * longer than this many steps of DRIFT_MAX_STEP cannot be reached and fails at once. */
+#define DRIFT_MAX_STEPS_PER_SAMPLE 1e6
+
+/* Tolerances the integrator honours: double precision below, drift-worthy accuracy above. */
+#define DRIFT_TOLERANCE_FLOOR 1e-15
+#define DRIFT_TOLERANCE_CEILING 1e-3
+
+/* The tolerance to integrate with for a requested one: clamped to [floor, ceiling]. When
+ * it differs, note (size bytes) says so; otherwise note is the empty string. */
+double drift_usable_tolerance(double requested, char *note, size_t size);
 
 Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
                                    double tolerance);

@@ -49,20 +49,14 @@ ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env) {
     return MODEL_OK;
 }
 
-#define TOLERANCE_FLOOR 1e-15
-#define TOLERANCE_CEILING 1e-3
-
 ModelStatus model_initialize(ModelState *state, ModelValues *values, double start_time, int tolerance_defined,
                              double tolerance, const ModelEnv *env) {
     ModelStatus result = MODEL_OK;
-    const double requested = tolerance_defined ? tolerance : values->real[R_tolerance];
-    const double tol = requested < TOLERANCE_FLOOR     ? TOLERANCE_FLOOR
-                       : requested > TOLERANCE_CEILING ? TOLERANCE_CEILING
-                                                       : requested;
-    char text[256];
-    if (tol != requested) {
-        snprintf(text, sizeof text, "fmi2ExitInitializationMode: tolerance %g is outside [%g, %g]; using %g",
-                 requested, TOLERANCE_FLOOR, TOLERANCE_CEILING, tol);
+    char note[200], text[256];
+    const double tol =
+        drift_usable_tolerance(tolerance_defined ? tolerance : values->real[R_tolerance], note, sizeof note);
+    if (note[0]) {
+        snprintf(text, sizeof text, "fmi2ExitInitializationMode: %s", note);
         env->log(env, MODEL_LOG_WARNING, text);
         result = MODEL_WARNING;
     }
