@@ -163,3 +163,15 @@ def test_instances_in_threads_give_serial_bits(ngdrift_fmu):
         parallel = list(pool.map(lambda m: _run_case(ngdrift_fmu, m), cases))
     for a, b in zip(serial, parallel, strict=True):
         assert a.tobytes() == b.tobytes()
+
+
+def test_damaged_serialized_state_is_refused(inst):
+    start(inst, {"m11": 0.03})
+    state = inst.slave.getFMUstate()
+    serialized = inst.slave.serializeFMUstate(state)
+    damaged = bytearray(serialized)
+    damaged[len(damaged) // 2] ^= 0x01
+    with pytest.raises(FMICallException):
+        inst.slave.deSerializeFMUstate(bytes(damaged))
+    assert "checksum mismatch" in inst.log[-1].message
+    inst.slave.freeFMUstate(state)

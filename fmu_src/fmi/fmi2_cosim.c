@@ -545,12 +545,24 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     return fmi2OK;
 }
 
+/* Serialized form: the snapshot's bytes, then their 64-bit FNV-1a hash, so that damaged
+ * or hand-made bytes are refused instead of becoming a state with arbitrary values. */
+typedef unsigned long long Checksum;
+#define SERIALIZED_SIZE (sizeof(Snapshot) + sizeof(Checksum))
+
+static Checksum fnv1a(const void *data, size_t size) {
+    const unsigned char *bytes = (const unsigned char *)data;
+    Checksum hash = 0xcbf29ce484222325ULL;
+    for (size_t i = 0; i < size; i++) hash = (hash ^ bytes[i]) * 0x100000001b3ULL;
+    return hash;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     ENTER(SerializedFMUstateSize, ALLOWED_FMUstate);
     if (!size) return fail(inst, "fmi2SerializedFMUstateSize", "size is NULL");
     if (!FMUstate || !valid_snapshot((const Snapshot *)FMUstate))
         return fail(inst, "fmi2SerializedFMUstateSize", "FMUstate is not a state of %s", MODEL_IDENTIFIER_STRING);
-    *size = sizeof(Snapshot);
+    *size = SERIALIZED_SIZE;
     return fmi2OK;
 }
 
@@ -559,10 +571,12 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     if (!FMUstate || !valid_snapshot((const Snapshot *)FMUstate))
         return fail(inst, "fmi2SerializeFMUstate", "FMUstate is not a state of %s", MODEL_IDENTIFIER_STRING);
     if (!serializedState) return fail(inst, "fmi2SerializeFMUstate", "serializedState is NULL");
-    if (size < sizeof(Snapshot))
+    if (size < SERIALIZED_SIZE)
         return fail(inst, "fmi2SerializeFMUstate", "size = %zu is smaller than the %zu bytes needed", size,
-                    sizeof(Snapshot));
+                    SERIALIZED_SIZE);
+    const Checksum hash = fnv1a(FMUstate, sizeof(Snapshot));
     memcpy(serializedState, FMUstate, sizeof(Snapshot));
+    memcpy(serializedState + sizeof(Snapshot), &hash, sizeof hash);
     return fmi2OK;
 }
 
@@ -571,10 +585,14 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     ENTER(DeSerializeFMUstate, ALLOWED_FMUstate);
     if (!serializedState || !FMUstate) return fail(inst, "fmi2DeSerializeFMUstate", "a pointer argument is NULL");
     Snapshot incoming;
-    if (size != sizeof incoming)
-        return fail(inst, "fmi2DeSerializeFMUstate", "size = %zu, but a state of %s has %zu bytes", size,
-                    MODEL_IDENTIFIER_STRING, sizeof incoming);
+    if (size != SERIALIZED_SIZE)
+        return fail(inst, "fmi2DeSerializeFMUstate", "size = %zu, but a serialized state of %s has %zu bytes",
+                    size, MODEL_IDENTIFIER_STRING, SERIALIZED_SIZE);
+    Checksum hash;
     memcpy(&incoming, serializedState, sizeof incoming);
+    memcpy(&hash, serializedState + sizeof incoming, sizeof hash);
+    if (hash != fnv1a(&incoming, sizeof incoming))
+        return fail(inst, "fmi2DeSerializeFMUstate", "the bytes are damaged (checksum mismatch)");
     if (!valid_snapshot(&incoming))
         return fail(inst, "fmi2DeSerializeFMUstate", "the bytes are not a serialized state of %s (GUID %s)",
                     MODEL_IDENTIFIER_STRING, MODEL_GUID);

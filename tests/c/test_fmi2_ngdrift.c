@@ -1301,7 +1301,7 @@ static void group_state(void) {
         v = fresh_victim(&env);
         env_clear(&env);
         check_error(fmi2DeSerializeFMUstate(v, garbage, size, &out), &env, "fmi2DeSerializeFMUstate(garbage)",
-                    "fmi2DeSerializeFMUstate", "not a serialized state", NULL);
+                    "fmi2DeSerializeFMUstate", "damaged", NULL);
         check(out == NULL, "no state is returned");
         check(fmi2Reset(v) == fmi2OK, "fmi2Reset");
         env_clear(&env);
@@ -1341,7 +1341,7 @@ static void group_state(void) {
                          k < 8 ? "magic" : "GUID");
                 env_clear(&env);
                 check_error(fmi2DeSerializeFMUstate(v, garbage, size, &out), &env, what, "fmi2DeSerializeFMUstate",
-                            "not a serialized state", NULL);
+                            "damaged", NULL);
                 check(fmi2Reset(v) == fmi2OK, "fmi2Reset");
             }
         }
