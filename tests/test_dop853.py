@@ -58,6 +58,7 @@ int main(int argc, char **argv)
     Dop853Rhs rhs;
     double y0[2], rtol, atol, t_end;
     int n, i;
+    long n_prepared = 0;
     Dop853Status st;
     if (argc != 5) {
         return 2;
@@ -88,13 +89,18 @@ int main(int argc, char **argv)
             fprintf(stderr, "%s\n", dop853_status_message(st));
             return 4;
         }
+        if (s.n_steps % 2 == 1) { /* lazy dense output on every other step */
+            dop853_prepare_dense(&s, rhs, &mu);
+            dop853_prepare_dense(&s, rhs, &mu); /* no-op */
+            ++n_prepared;
+        }
         printf("step %.17g", s.t);
         for (i = 0; i < n; ++i) {
             printf(" %.17g", s.y[i]);
         }
         printf("\n");
     }
-    printf("stats %ld %ld %ld\n", s.n_steps, s.n_rejected, s.n_rhs);
+    printf("stats %ld %ld %ld %ld\n", s.n_steps, s.n_rejected, s.n_rhs, n_prepared);
     return 0;
 }
 """
@@ -204,6 +210,7 @@ class CRun:
     n_steps: int
     n_rejected: int
     n_rhs: int
+    n_prepared: int
 
 
 @pytest.fixture(scope="module")
@@ -274,8 +281,10 @@ def test_matches_scipy_default_controller(driver: Path, problem: str) -> None:
     c = run_c(driver, problem, rtol, atol, t_end)
     py = run_scipy(problem, rtol, atol, t_end)
     assert abs(c.n_steps - len(py.t)) <= max(3, len(py.t) // 20), (c.n_steps, len(py.t))
-    # 1 f(t0), 1 in HINIT, 11 new stages per trial, FSAL + 3 dense stages per accepted step
-    assert c.n_rhs == 2 + 11 * (c.n_steps + c.n_rejected) + 4 * c.n_steps
+    # 1 f(t0), 1 in HINIT, 11 new stages per trial, FSAL per accepted step (12 per step),
+    # 3 extra dense stages per step whose dense output was prepared (lazily, once)
+    assert c.n_prepared == c.n_steps // 2
+    assert c.n_rhs == 2 + 11 * (c.n_steps + c.n_rejected) + c.n_steps + 3 * c.n_prepared
     inside = c.t <= py.t[-1]
     diff = np.abs(c.y[inside] - py.sol(c.t[inside]).T) / (1.0 + np.abs(c.y[inside]))
     assert np.max(diff) < 1e-11

@@ -244,16 +244,11 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
             hnew = h / fac;
 
             if (err <= 1.0) {
-                /* accepted: FSAL derivative and the three extra dense stages */
+                /* accepted: FSAL derivative; the three extra dense stages are
+                 * deferred to dop853_prepare_dense */
                 rhs(t_new, ynew, K[DOP853_NS], ctx);
                 s->n_rhs++;
                 finite = all_finite(n, K[DOP853_NS]);
-                for (k = DOP853_NS + 1; k < DOP853_NX && finite; ++k) {
-                    stage_point(n, s->y, h, dop853_A[k], K, k, ytmp);
-                    rhs(t + dop853_C[k] * h, ytmp, K[k], ctx);
-                    s->n_rhs++;
-                    finite = all_finite(n, K[k]);
-                }
                 if (finite) {
                     for (i = 0; i < n; ++i) {
                         const double dy = ynew[i] - s->y[i];
@@ -262,12 +257,8 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
                         s->dense[1][i] = dy;
                         s->dense[2][i] = bspl;
                         s->dense[3][i] = dy - h * K[DOP853_NS][i] - bspl;
-                        for (k = 0; k < 4; ++k) {
-                            double acc = 0.0;
-                            for (j = 0; j < DOP853_NX; ++j) {
-                                acc += dop853_D[k][j] * K[j][i];
-                            }
-                            s->dense[4 + k][i] = h * acc;
+                        for (j = 0; j <= DOP853_NS; ++j) {
+                            s->k_stage[j][i] = K[j][i];
                         }
                         s->y[i] = ynew[i];
                         s->f[i] = K[DOP853_NS][i];
@@ -275,16 +266,18 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
                     s->facold = fmax(err, 1.0e-4);
                     s->t_old = t;
                     s->t = t_new;
+                    s->h_step = h;
                     hnew = fmin(hnew, s->hmax);
                     if (rejected) {
                         hnew = fmin(hnew, h);
                     }
                     s->h = hnew;
                     s->has_dense = 1;
+                    s->dense_ready = 0;
                     s->n_steps++;
                     return DOP853_OK;
                 }
-                /* non-finite FSAL or dense stage: treat as a non-finite trial */
+                /* non-finite FSAL derivative: treat as a non-finite trial */
             } else {
                 /* rejected */
                 hnew = h / fmin(facc1, fac11 / DOP853_SAFE);
@@ -301,7 +294,7 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
             }
         }
 
-        /* a stage, the result or the dense stages were NaN/Inf */
+        /* a stage, the result or the FSAL derivative was NaN/Inf */
         rejected = 1;
         last_nonfinite = 1;
         s->last_rejected = 1;
@@ -312,6 +305,38 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
             return DOP853_NOT_FINITE;
         }
     }
+}
+
+void dop853_prepare_dense(Dop853 *s, Dop853Rhs rhs, const void *ctx)
+{
+    double ytmp[DOP853_MAX_DIM];
+    const double *y0;
+    double h, t0;
+    int n, i, j, k;
+
+    if (s == NULL || rhs == NULL || s->n < 1 || s->n > DOP853_MAX_DIM || !s->has_dense ||
+        s->dense_ready) {
+        return;
+    }
+    n = s->n;
+    y0 = s->dense[0]; /* start value of the step */
+    h = s->h_step;
+    t0 = s->t_old;
+    for (k = DOP853_NS + 1; k < DOP853_NX; ++k) {
+        stage_point(n, y0, h, dop853_A[k], s->k_stage, k, ytmp);
+        rhs(t0 + dop853_C[k] * h, ytmp, s->k_stage[k], ctx);
+        s->n_rhs++;
+    }
+    for (i = 0; i < n; ++i) {
+        for (k = 0; k < 4; ++k) {
+            double acc = 0.0;
+            for (j = 0; j < DOP853_NX; ++j) {
+                acc += dop853_D[k][j] * s->k_stage[j][i];
+            }
+            s->dense[4 + k][i] = h * acc;
+        }
+    }
+    s->dense_ready = 1;
 }
 
 void dop853_dense(const Dop853 *s, double t, double *y_out)
@@ -329,6 +354,12 @@ void dop853_dense(const Dop853 *s, double t, double *y_out)
     }
     if (t <= s->t_old) {
         memcpy(y_out, s->dense[0], (size_t)n * sizeof y_out[0]);
+        return;
+    }
+    if (!s->dense_ready) { /* dop853_prepare_dense was not called: no stale values */
+        for (i = 0; i < n; ++i) {
+            y_out[i] = (double)NAN;
+        }
         return;
     }
     /* Hairer's CONTD8; a NaN t falls through and yields NaN */

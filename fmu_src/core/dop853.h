@@ -18,6 +18,7 @@
  *     if (dop853_init(&s, n, t0, y0, rtol, atol, hmax, rhs, ctx) != DOP853_OK) ...
  *     while (s.t < t_end) {
  *         if (dop853_step(&s, rhs, ctx) != DOP853_OK) ...
+ *         dop853_prepare_dense(&s, rhs, ctx);   (only if dense output is needed)
  *         ... dop853_dense(&s, t_out, y_out) for t_out in [s.t_old, s.t] ...
  *     }
  * dop853_step has no end time: it always takes one full adaptive step, so the
@@ -46,9 +47,16 @@ typedef struct {
     double f[DOP853_MAX_DIM];      /* derivative at t (FSAL) */
     double h;                      /* proposed next step size */
     double t_old;                  /* start of the last accepted step */
-    double dense[8][DOP853_MAX_DIM];  /* dense-output coefficients of [t_old, t] */
+    double dense[8][DOP853_MAX_DIM];  /* dense-output coefficients of [t_old, t]; rows 0..3
+                                         are set by dop853_step, rows 4..7 by
+                                         dop853_prepare_dense */
+    double k_stage[16][DOP853_MAX_DIM]; /* stage derivatives of the last accepted step
+                                         (0..12 by dop853_step, 13..15 by
+                                         dop853_prepare_dense) */
+    double h_step;                 /* size of the last accepted step (t - t_old) */
     double facold;                 /* step-size controller memory */
     int has_dense;                 /* a step has been accepted since init */
+    int dense_ready;               /* dense rows 4..7 valid for the current step */
     int last_rejected;
     long n_steps, n_rejected, n_rhs;
 } Dop853;
@@ -72,7 +80,13 @@ typedef enum {
 Dop853Status dop853_init(Dop853 *s, int n, double t0, const double *y0, double rtol,
                          double atol, double hmax, Dop853Rhs rhs, const void *ctx);
 
-/* one accepted step forward (rejected trials are retried internally); updates t,y,f,dense
+/* one accepted step forward (rejected trials are retried internally); updates t,y,f
+ *
+ * The dense output is lazy: the step stores the stage derivatives and the cheap
+ * dense rows 0..3 and marks the 7th-order coefficients not ready
+ * (s->dense_ready = 0); dop853_prepare_dense computes them (3 rhs calls) only
+ * when dense output is requested.  An accepted step costs 12 rhs calls (11
+ * stages + FSAL), each rejected trial at most 11.
  *
  * Step-size control as in Hairer's DOP853: safety 0.9, 0.333 <= h_new/h <= 6,
  * beta = 0 (no Lund stabilisation), h_new <= hmax, no growth right after a
@@ -91,7 +105,23 @@ Dop853Status dop853_init(Dop853 *s, int n, double t0, const double *y0, double r
  *   DOP853_TOO_MANY_REJECTIONS 100 consecutive rejected trials. */
 Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx);
 
+/* Compute the 7th-order dense-output coefficients of the last accepted step
+ * (the three extra stages, 3 rhs calls) if they are not ready yet; a no-op if
+ * they are, before any step, or on an invalid state.  rhs and ctx must be those
+ * of the step.  The result is bit-identical to an eager computation.  Because
+ * the extra stages are evaluated after the step was accepted, a non-finite
+ * extra stage can no longer cause the step to be retried: the coefficients
+ * (and so interior dense outputs) are then non-finite, while s->y, s->f and
+ * the end-point outputs stay valid.  May be called after
+ * dop853_refresh_derivative: it uses the stored (unprojected) stages. */
+void dop853_prepare_dense(Dop853 *s, Dop853Rhs rhs, const void *ctx);
+
 /* dense output at t in [t_old, t] (clamp if slightly outside); before any step returns y
+ *
+ * Requires dop853_prepare_dense after the last step for t strictly inside
+ * (t_old, t).  If the coefficients are not prepared, the end points are still
+ * exact (s->y for t >= s->t, the step's start value for t <= s->t_old) and
+ * interior points give NaN (never stale or uninitialised coefficients).
  *
  * t outside [t_old, t] is clamped to the interval (no extrapolation); at the
  * right end point s->y itself is returned, at the left end point the start

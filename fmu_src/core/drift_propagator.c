@@ -50,6 +50,8 @@ Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample 
         return DOP853_OK;
     }
     double k[3];
+    /* lazy dense output: the 3 extra stages only when tau is inside the step */
+    if (tau < p->ode.t) dop853_prepare_dense(&p->ode, drift_rhs, &p->field);
     dop853_dense(&p->ode, tau, k);
     fill_sample(p, k, p->sigma_step_start, out);
     return DOP853_OK;

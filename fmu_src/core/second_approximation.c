@@ -167,6 +167,7 @@ Dop853Status second_approximation_axis(SecondApproximation *sa, double tau, doub
             if (status != DOP853_OK) return status;
         }
         double y[2];
+        if (tau < ode->t) dop853_prepare_dense(ode, averaged_rhs, sa->coef); /* lazy */
         dop853_dense(ode, tau, y);
         mu = tanh(y[0]);
         nu = 1.0 / cosh(y[0]); /* 0 beyond |z| ~ 710: the pole */

@@ -114,6 +114,7 @@ static void test_decay(void)
         st = dop853_step(&s, rhs_decay, NULL);
         max_err = fmax(max_err, fabs(s.y[0] - exp(-s.t)));
     }
+    dop853_prepare_dense(&s, rhs_decay, NULL);
     dop853_dense(&s, 10.0, y10);
     err10 = fabs(y10[0] - exp(-10.0));
     check(st == DOP853_OK, "(a) decay: integration status %s", dop853_status_message(st));
@@ -135,6 +136,7 @@ static void test_oscillator(void)
             fmax(max_energy_err, fabs(s.y[0] * s.y[0] + s.y[1] * s.y[1] - 1.0));
     }
     check(st == DOP853_OK, "(b) oscillator: integration status %s", dop853_status_message(st));
+    dop853_prepare_dense(&s, rhs_osc, NULL);
     dop853_dense(&s, T, yT);
     energy_err = fabs(yT[0] * yT[0] + yT[1] * yT[1] - 1.0);
     phase_err = fabs(remainder(atan2(-yT[1], yT[0]) - T, 2.0 * PI));
@@ -152,7 +154,8 @@ static void dense_case(double tol)
     Dop853 s;
     Dop853Status st = dop853_init(&s, 2, 0.0, y0, tol, tol, 1e9, rhs_osc, NULL);
     double step_err = 0.0, dense_err = 0.0, yd[2], prev[2];
-    int continuous = 1, k, n_points = 0;
+    int continuous = 1, lazy = 1, k, n_points = 0;
+    long rhs_before;
 
     dop853_dense(&s, 0.5, yd); /* before any step: returns y */
     check(yd[0] == 1.0 && yd[1] == 0.0, "(c) dense before the first step returns y0");
@@ -168,6 +171,17 @@ static void dense_case(double tol)
         continuous = continuous && memcmp(yd, prev, sizeof yd) == 0;
         dop853_dense(&s, s.t, yd);
         continuous = continuous && memcmp(yd, s.y, sizeof yd) == 0;
+        /* lazy dense output: interior points are NaN until prepared; preparing
+         * costs 3 rhs calls once, a second call is a no-op */
+        dop853_dense(&s, 0.5 * (s.t_old + s.t), yd);
+        lazy = lazy && !s.dense_ready && isnan(yd[0]) && isnan(yd[1]);
+        rhs_before = s.n_rhs;
+        dop853_prepare_dense(&s, rhs_osc, NULL);
+        lazy = lazy && s.dense_ready && s.n_rhs == rhs_before + 3;
+        dop853_prepare_dense(&s, rhs_osc, NULL);
+        lazy = lazy && s.n_rhs == rhs_before + 3;
+        dop853_dense(&s, s.t_old, yd);
+        continuous = continuous && memcmp(yd, prev, sizeof yd) == 0;
         for (k = 1; k < 16; ++k) {
             const double t = s.t_old + (s.t - s.t_old) * k / 16.0;
             dop853_dense(&s, t, yd);
@@ -178,6 +192,8 @@ static void dense_case(double tol)
     check(st == DOP853_OK, "(c) dense tol %.0e: integration status %s", tol,
           dop853_status_message(st));
     check(continuous, "(c) dense tol %.0e: end points equal the step values bitwise", tol);
+    check(lazy, "(c) dense tol %.0e: unprepared interior output is NaN, prepare_dense "
+          "costs 3 rhs calls once", tol);
     check(dense_err <= 10.0 * step_err + 1e-14,
           "(c) dense tol %.0e: max error at %d interior points %.3e <= 10 x max step error "
           "%.3e (%ld steps)", tol, n_points, dense_err, step_err, s.n_steps);
@@ -259,6 +275,9 @@ static int same_state(const Dop853 *a, const Dop853 *b)
            memcmp(a->f, b->f, sizeof a->f) == 0 && memcmp(&a->h, &b->h, sizeof a->h) == 0 &&
            memcmp(&a->t_old, &b->t_old, sizeof a->t_old) == 0 &&
            memcmp(a->dense, b->dense, sizeof a->dense) == 0 &&
+           memcmp(a->k_stage, b->k_stage, sizeof a->k_stage) == 0 &&
+           memcmp(&a->h_step, &b->h_step, sizeof a->h_step) == 0 &&
+           a->dense_ready == b->dense_ready &&
            memcmp(&a->facold, &b->facold, sizeof a->facold) == 0 &&
            a->has_dense == b->has_dense && a->last_rejected == b->last_rejected &&
            a->n_steps == b->n_steps && a->n_rejected == b->n_rejected && a->n_rhs == b->n_rhs;
@@ -295,6 +314,10 @@ static void test_memcpy(void)
         sb = dop853_step(&b, rhs_kepler, &ctx);
         sc = dop853_step(&c, rhs_kepler, &ctx);
         identical = identical && same_state(&a, &b) && same_state(&a, &c);
+        dop853_prepare_dense(&a, rhs_kepler, &ctx);
+        dop853_prepare_dense(&b, rhs_kepler, &ctx);
+        dop853_prepare_dense(&c, rhs_kepler, &ctx);
+        identical = identical && same_state(&a, &b) && same_state(&a, &c);
         dop853_dense(&a, tm, ya);
         dop853_dense(&b, tm, yb);
         dop853_dense(&c, tm, yc);
@@ -312,7 +335,7 @@ static void test_memcpy(void)
 static void test_projection_and_hmax(void)
 {
     const double y0[2] = {1.0, 0.0};
-    Dop853 s;
+    Dop853 s, eager;
     double r, f[2], yp[2], max_h = 0.0;
     long rhs_before;
     Dop853Status st = dop853_init(&s, 2, 0.0, y0, 1e-8, 1e-10, 0.01, rhs_osc, NULL);
@@ -328,11 +351,17 @@ static void test_projection_and_hmax(void)
     r = sqrt(s.y[0] * s.y[0] + s.y[1] * s.y[1]);
     s.y[0] /= r;
     s.y[1] /= r;
+    memcpy(&eager, &s, sizeof s);
+    dop853_prepare_dense(&eager, rhs_osc, NULL);
     rhs_before = s.n_rhs;
     dop853_refresh_derivative(&s, rhs_osc, NULL);
     rhs_osc(s.t, s.y, f, NULL);
     check(memcmp(f, s.f, sizeof f) == 0 && s.n_rhs == rhs_before + 1,
           "projection: refresh_derivative recomputes f with one rhs call");
+    dop853_prepare_dense(&s, rhs_osc, NULL);
+    check(memcmp(s.dense, eager.dense, sizeof s.dense) == 0,
+          "projection: dense coefficients prepared after the projection describe the "
+          "unprojected step");
     memcpy(yp, s.y, sizeof yp);
     st = dop853_step(&s, rhs_osc, NULL);
     check(st == DOP853_OK && memcmp(s.dense[0], yp, sizeof yp) == 0 &&
