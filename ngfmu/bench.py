@@ -3,6 +3,9 @@
 ``drift_vs_scipy``: a 30-day NGDrift run through the FMU against the scipy DOP853
 reference, each at the loosest tolerance of a common ladder that keeps its great-circle
 error to a tighter reference within the accuracy target.
+``compensator_numpy_costs``: the numpy prediction methods 1-3 per output time, beside
+the C costs of ``compensator_costs``.  ``fmpy_vs_driver``: the same 30-day hourly NGDrift
+run through ``fmpy.simulate_fmu`` and through the reused lean driver.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ngfmu.build import REPO_ROOT, compile_executable, stage_sources
+from ngfmu.compensation import EARTH_RATE, predict_axis
 from ngfmu.driver import FmuInstance
 from ngfmu.reference import DriftParameters, great_circle_angle, simulate_vector
 from ngfmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
@@ -126,6 +130,53 @@ def compensator_costs(repeats: int = 5) -> list[dict[str, float]]:
     return _key_values(output, "method=")
 
 
+def compensator_numpy_costs(repeats: int = 5) -> list[dict[str, float]]:
+    """numpy cost per output time of methods 1-3 (ngfmu.compensation.predict_axis).
+
+    The case and output times of benchmarks/bench_compensator.c (BENCH_CASE, 720 hourly
+    times over 30 days); one vectorised call over all times, best of ``repeats``, divided
+    by the number of times (so, unlike the C figure, it includes the set-up).
+    """
+    parameters = DriftParameters(**BENCH_CASE)
+    tau = EARTH_RATE * 3600.0 * np.arange(1, 721, dtype=float)
+    rows = []
+    for method in (1, 2, 3):
+        seconds = best_time(lambda m=method: predict_axis(parameters, tau, m), repeats)
+        rows.append({"method": float(method), "ns_per_output": seconds * 1e9 / tau.size,
+                     "outputs": float(tau.size)})
+    return rows
+
+
+def fmpy_vs_driver(fmu: Path, days: float = 30.0, output_interval: float = 3600.0,
+                   repeats: int = 5) -> dict[str, float]:
+    """The same NGDrift run through ``fmpy.simulate_fmu`` (each call loads the FMU, as
+    usual with fmpy) and through a reused :class:`FmuInstance`; best of ``repeats`` each."""
+    import fmpy
+
+    outputs = ["k_x", "k_y", "k_z"]
+    stop_time = days * DAY
+
+    def via_fmpy() -> np.ndarray:
+        r = fmpy.simulate_fmu(str(fmu), start_values=dict(BENCH_CASE), stop_time=stop_time,
+                              output_interval=output_interval, output=outputs)
+        return np.column_stack([r[name] for name in outputs])
+
+    with FmuInstance(fmu) as inst:
+        def via_driver() -> np.ndarray:
+            r = inst.run(BENCH_CASE, stop_time=stop_time, output_interval=output_interval,
+                         outputs=outputs)
+            return np.column_stack([r[name] for name in outputs])
+
+        driver_s = best_time(via_driver, repeats)
+        k_driver = via_driver()
+    fmpy_s = best_time(via_fmpy, repeats)
+    k_fmpy = via_fmpy()
+    return {"days": days, "output_interval": output_interval, "outputs": float(len(k_driver)),
+            "fmpy_s": fmpy_s, "driver_s": driver_s, "ratio": fmpy_s / driver_s,
+            "max_diff": float(np.max(np.abs(k_fmpy - k_driver)))
+            if k_fmpy.shape == k_driver.shape else float("nan")}
+
+
 def format_table(result: dict[str, object]) -> str:
     """A plain-text table of :func:`drift_vs_scipy`'s figures."""
     lines = [str(result["benchmark"]),
@@ -146,10 +197,28 @@ def format_table(result: dict[str, object]) -> str:
     costs = result.get("compensator_costs")
     if isinstance(costs, list):
         names = {1: "first", 2: "improved", 3: "second", 4: "numerical"}
-        lines += ["", "Compensator cost per output time in C (hourly outputs, 30 days)",
-                  f"{'method':>10s} {'ns/output':>10s} {'init (us)':>10s}"]
-        lines += [f"{names[int(row['method'])]:>10s} {row['ns_per_output']:10.0f} "
-                  f"{row['init_us']:10.2f}" for row in costs]
+        numpy_costs = result.get("compensator_numpy_costs")
+        numpy_ns = ({int(row["method"]): row["ns_per_output"] for row in numpy_costs}
+                    if isinstance(numpy_costs, list) else {})
+        lines += ["", "Compensator cost per output time in C (hourly outputs, 30 days), "
+                  "and in numpy (one vectorised call)",
+                  f"{'method':>10s} {'ns/output':>10s} {'init (us)':>10s} "
+                  f"{'numpy ns':>10s} {'numpy/C':>8s}"]
+        for row in costs:
+            method = int(row["method"])
+            line = (f"{names[method]:>10s} {row['ns_per_output']:10.0f} "
+                    f"{row['init_us']:10.2f}")
+            if method in numpy_ns:
+                line += (f" {numpy_ns[method]:10.0f} "
+                         f"{numpy_ns[method] / row['ns_per_output']:8.2f}")
+            lines.append(line)
+    versus = result.get("fmpy_vs_driver")
+    if isinstance(versus, dict):
+        lines += ["", f"NGDrift {versus['days']:g} days, outputs every "
+                  f"{versus['output_interval']:g} s: fmpy.simulate_fmu vs the reused driver",
+                  f"{'fmpy (ms)':>10s} {'driver (ms)':>11s} {'ratio':>6s} {'max diff':>9s}",
+                  f"{versus['fmpy_s'] * 1e3:10.2f} {versus['driver_s'] * 1e3:11.2f} "
+                  f"{versus['ratio']:6.1f} {versus['max_diff']:9.1e}"]
     return "\n".join(lines)
 
 
@@ -158,6 +227,8 @@ def run(fmu: Path, json_path: Path | None = None) -> str:
     result = drift_vs_scipy(fmu)
     result["fmi_overhead"] = fmi_overhead()
     result["compensator_costs"] = compensator_costs()
+    result["compensator_numpy_costs"] = compensator_numpy_costs()
+    result["fmpy_vs_driver"] = fmpy_vs_driver(fmu)
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")

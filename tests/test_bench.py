@@ -23,3 +23,34 @@ def test_compensator_cost_driver_runs_every_method():
     assert rows[4]["max_angle_to_4"] == 0.0
     assert rows[3]["max_angle_to_4"] < 1e-3  # second order tracks the full model
     assert all(row["outputs"] == 720 and row["ns_per_output"] > 0 for row in rows.values())
+
+
+def test_compensator_numpy_costs_cover_methods_1_to_3():
+    from ngfmu.bench import compensator_numpy_costs
+
+    rows = compensator_numpy_costs(repeats=1)
+    assert [int(row["method"]) for row in rows] == [1, 2, 3]
+    assert all(row["outputs"] == 720 and row["ns_per_output"] > 0 for row in rows)
+
+
+def test_fmpy_vs_driver_runs_both(ngdrift_fmu):
+    from ngfmu.bench import fmpy_vs_driver, format_table
+
+    row = fmpy_vs_driver(ngdrift_fmu, days=2.0, repeats=1)
+    assert row["outputs"] == 49
+    assert row["fmpy_s"] > 0
+    assert row["driver_s"] > 0
+    assert row["ratio"] > 0
+    assert row["max_diff"] < 1e-9  # the same FMU, the same run
+    table = format_table({"benchmark": "b", "speedup": 1.0,
+                          "fmu": {"name": "f", "tolerance": 1e-9, "error_arcsec": 0.0,
+                                  "seconds": 1.0},
+                          "scipy": {"name": "s", "tolerance": 1e-9, "error_arcsec": 0.0,
+                                    "seconds": 1.0},
+                          "compensator_costs": [{"method": 1.0, "ns_per_output": 10.0,
+                                                 "init_us": 1.0}],
+                          "compensator_numpy_costs": [{"method": 1.0, "ns_per_output": 20.0}],
+                          "fmpy_vs_driver": row})
+    assert "numpy/C" in table
+    assert "2.00" in table
+    assert "fmpy.simulate_fmu" in table
