@@ -28,7 +28,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ngfmu import compensation as cm
-from ngfmu.build import SANITIZERS, WARNINGS, compiler
+from ngfmu.build import SANITIZERS, compile_executable, compiler
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
@@ -44,12 +44,7 @@ NU_CAP = 1.0 / math.cosh(300.0)  # compensation._Z_MAX: the pole to machine prec
 
 
 def _compile(flags: list[str], output: Path) -> Path:
-    command = [compiler(), "-std=c99", *WARNINGS, *flags, "-I", str(CORE),
-               *(str(s) for s in SOURCES), "-o", str(output), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True, check=False)
-    assert result.returncode == 0, f"{' '.join(command)}\n{result.stderr}"
-    assert not result.stderr.strip(), f"the compiler said something:\n{result.stderr}"
-    return output
+    return compile_executable(CORE, [str(s) for s in SOURCES], output, flags)
 
 
 @pytest.fixture(scope="module")
