@@ -688,15 +688,19 @@ def _invert_initial(p: ParametersLike, k0: _FloatArray, include_u2: bool,
 
 def _integrate_averaged(p: ParametersLike, mu0: float, nu0: float, tau: _FloatArray,
                         rtol: float) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
-    """Integrate mu' = nu^2 W(mu), nu' = -mu nu W(mu), psi' = Omega(mu) (regular at the
-    poles; nu keeps its relative accuracy near them) with DOP853; tau of any sign."""
+    """Integrate the averaged equations in z = atanh(mu): z' = W(tanh z), psi' = Omega(tanh z)
+    with DOP853 (tau of any sign). nu = 1/cosh z keeps its relative accuracy however close
+    the axis comes to a pole, also when it leaves a repelling one from nu ~ 1e-17."""
+    if nu0 == 0.0:  # on a pole the averaged axis stays there and turns about it
+        om, _ = second_order_rates(p, np.sign(mu0))
+        return np.full_like(tau, np.sign(mu0)), np.zeros_like(tau), float(om) * tau
+    z0 = math.asinh(mu0 / nu0)
 
     def rhs(_t: float, y: _FloatArray) -> _FloatArray:
-        om, w = second_order_rates(p, y[0])
-        return np.array([y[1] * y[1] * w, -y[0] * y[1] * w, om])
+        om, w = second_order_rates(p, math.tanh(y[0]))
+        return np.array([float(w), float(om)])
 
-    mu = np.empty_like(tau)
-    nu = np.empty_like(tau)
+    z = np.empty_like(tau)
     psi = np.empty_like(tau)
     for mask in (tau >= 0, tau < 0):
         if not np.any(mask):
@@ -706,17 +710,16 @@ def _integrate_averaged(p: ParametersLike, mu0: float, nu0: float, tau: _FloatAr
         ts = t[order]
         end = float(ts[-1])
         if end == 0.0:
-            mu[mask], nu[mask], psi[mask] = mu0, nu0, 0.0
+            z[mask], psi[mask] = z0, 0.0
             continue
-        sol = solve_ivp(rhs, (0.0, end), [mu0, nu0, 0.0], method="DOP853", t_eval=ts,
-                        rtol=rtol, atol=1e-16)
+        sol = solve_ivp(rhs, (0.0, end), [z0, 0.0], method="DOP853", t_eval=ts,
+                        rtol=rtol, atol=1e-15)
         if not sol.success:  # pragma: no cover - DOP853 on a polynomial field
             raise RuntimeError(sol.message)
-        y = np.empty((3, ts.size))
+        y = np.empty((2, ts.size))
         y[:, order] = sol.y
-        mu[mask], nu[mask], psi[mask] = y[0], y[1], y[2]
-    r = np.hypot(mu, nu)
-    return mu / r, nu / r, psi
+        z[mask], psi[mask] = y[0], y[1]
+    return np.tanh(z), 1.0 / np.cosh(np.clip(z, -700.0, 700.0)), psi
 
 
 def second_order_approximation(p: ParametersLike, tau: npt.ArrayLike, *,

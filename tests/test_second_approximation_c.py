@@ -123,17 +123,16 @@ def reference(p: cm.CompensatorParameters, taus: np.ndarray) -> np.ndarray:
     return k / np.linalg.norm(k, axis=1, keepdims=True)
 
 
-def _grid() -> list[tuple[cm.CompensatorParameters, bool]]:
-    """(parameters, numpy's (mu, nu, psi) integration is accurate there)."""
+def _grid() -> list[cm.CompensatorParameters]:
+    """Latitudes to the poles, axes on, within 1e-8 of and away from the poles."""
     rng = np.random.default_rng(20240612)
     cases = []
     for lat_deg in (-90.0, -40.0, 0.0, 25.0, 90.0):
         for rho0 in (0.0, 1e-8, 0.7, 2.4, math.pi - 5e-9, math.pi):
-            ill = abs(lat_deg) == 90.0 and min(rho0, math.pi - rho0) <= 1e-8
             for m in ((0.1, 0.1, 0.1, 0.1), tuple(rng.uniform(-0.1, 0.1, 4))):
-                cases.append((cm.CompensatorParameters(
+                cases.append(cm.CompensatorParameters(
                     *(float(x) for x in m), latitude=math.radians(lat_deg), rho0=rho0,
-                    sigma0=float(rng.uniform(-4.0, 4.0))), not ill))
+                    sigma0=float(rng.uniform(-4.0, 4.0))))
     return cases
 
 
@@ -144,7 +143,7 @@ GRID = _grid()
 def grid_results(library: ctypes.CDLL) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(C rows, numpy's second_order_approximation axes, reference axes) per grid case."""
     return [(run(library, p, TAUS), cm.second_order_approximation(p, TAUS).axis,
-             reference(p, TAUS)) for p, _ok in GRID]
+             reference(p, TAUS)) for p in GRID]
 
 
 # --------------------------------------------------------------------------- (a) generated
@@ -192,16 +191,15 @@ def test_coefficient_form_equals_u1_plus_u2(library: ctypes.CDLL):
 
 def test_against_numpy_on_the_grid(grid_results):
     worst_ref, worst_np, worst_np_ref = 0.0, 0.0, 0.0
-    for (p, numpy_accurate), (rows, axis_np, axis_ref) in zip(GRID, grid_results, strict=True):
+    for p, (rows, axis_np, axis_ref) in zip(GRID, grid_results, strict=True):
         assert np.all(rows[:, 4] == DOP853_OK), p
         k = rows[:, :3]
         worst_ref = max(worst_ref, float(angle(k, axis_ref).max()))
-        if numpy_accurate:
-            worst_np = max(worst_np, float(angle(k, axis_np).max()))
-            worst_np_ref = max(worst_np_ref, float(angle(axis_np, axis_ref).max()))
+        worst_np = max(worst_np, float(angle(k, axis_np).max()))
+        worst_np_ref = max(worst_np_ref, float(angle(axis_np, axis_ref).max()))
     assert worst_ref <= MAX_ANGLE
     assert worst_np <= MAX_ANGLE
-    assert worst_np_ref <= MAX_ANGLE  # the two references agree where numpy is accurate
+    assert worst_np_ref <= MAX_ANGLE  # the two references agree, poles included
 
 
 def test_outputs_are_unit_and_sigma_continuous(grid_results):
@@ -219,7 +217,7 @@ def test_tolerance_controls_the_error(library: ctypes.CDLL):
     errors = {}
     for tol in (1e-3, 1e-8, 1e-15):
         worst = 0.0
-        for p, _ok in GRID[::5]:
+        for p in GRID[::5]:
             rows = run(library, p, TAUS, tol)
             assert np.all(rows[:, 4] == DOP853_OK)
             worst = max(worst, float(angle(rows[:, :3], reference(p, TAUS)).max()))
@@ -272,7 +270,7 @@ def test_tau0_is_the_initial_axis(library: ctypes.CDLL):
 def test_state_is_memcpy_safe(library: ctypes.CDLL):
     """A copy of the state, made mid-run at another address, continues with identical bits."""
     size = library.sa_shim_state_size()
-    for p, _ok in GRID[::7]:
+    for p in GRID[::7]:
         case = _case(p)
         a = ctypes.create_string_buffer(size)
         assert library.sa_shim_init(a, _ptr(case)) == DOP853_OK
@@ -345,7 +343,7 @@ def test_address_undefined_sanitizers(tmp_path: Path, library: ctypes.CDLL, grid
     if reason:
         pytest.skip(reason)
     driver = _compile(["-O1", "-g", *SANITIZERS, "-DSA_SHIM_MAIN"], tmp_path / "sa_driver")
-    records = [(_case(p), TAUS) for p, _ok in GRID]
+    records = [(_case(p), TAUS) for p in GRID]
     odd_taus = np.array([0.0, 1.0, 0.5, math.nan, 2.0, 1e300, 3.0])  # back, NaN, far: errors
     for m, lat, rho0, tol in ((1.0, math.pi / 2, 0.0, 1e-15), (-1.0, -math.pi / 2, math.pi, 1e-3),
                               (1.0, 0.3, 1.0, 1e-12), (0.0, 0.0, 0.0, 1e-12),
