@@ -112,6 +112,21 @@ def compile_shared_library(sources_dir: Path, c_files: Sequence[str], output: Pa
                     ["-fPIC", "-shared", "-fvisibility=hidden", *extra_flags])
 
 
+def sanitizers_unavailable(workdir: Path) -> str | None:
+    """Why programs built with :data:`SANITIZERS` cannot run here, or None if they can."""
+    probe = workdir / "sanitizer_probe.c"
+    probe.write_text("int main(void) { return 0; }\n")
+    binary = workdir / "sanitizer_probe"
+    result = subprocess.run([compiler(), *SANITIZERS, str(probe), "-o", str(binary)],
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        return f"the compiler cannot link the sanitizers: {result.stderr.strip()[-300:]}"
+    result = subprocess.run([str(binary)], capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        return f"a sanitized program does not run here: {result.stderr.strip()[-300:]}"
+    return None
+
+
 def compile_executable(sources_dir: Path, c_files: Sequence[str], output: Path,
                        extra_flags: Sequence[str] = ()) -> Path:
     """Compile a test or benchmark program from ``c_files`` (names in ``sources_dir`` or

@@ -34,7 +34,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ngfmu import compensation as cm
-from ngfmu.build import SANITIZERS, compile_executable, compiler
+from ngfmu.build import SANITIZERS, compile_executable, sanitizers_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
@@ -324,22 +324,8 @@ def test_contract_violations_fail_cleanly(library: ctypes.CDLL):
 # --------------------------------------------------------------------------- (c) sanitizers
 
 
-def _sanitizers_unavailable(tmp_path: Path) -> str | None:
-    probe = tmp_path / "probe.c"
-    probe.write_text("int main(void) { return 0; }\n")
-    result = subprocess.run([compiler(), *SANITIZERS, str(probe), "-o", str(tmp_path / "probe")],
-                            capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        return f"the compiler cannot link the sanitizers: {result.stderr.strip()[-300:]}"
-    result = subprocess.run([str(tmp_path / "probe")], capture_output=True, text=True,
-                            check=False)
-    if result.returncode != 0:
-        return f"a sanitized program does not run here: {result.stderr.strip()[-300:]}"
-    return None
-
-
 def test_address_undefined_sanitizers(tmp_path: Path, library: ctypes.CDLL, grid_results):
-    reason = _sanitizers_unavailable(tmp_path)
+    reason = sanitizers_unavailable(tmp_path)
     if reason:
         pytest.skip(reason)
     driver = _compile(["-O1", "-g", *SANITIZERS, "-DSA_SHIM_MAIN"], tmp_path / "sa_driver")
