@@ -2,7 +2,7 @@
 
 import sys
 
-from ngfmu.build import main
+from ngfmu.fmu.build import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -10,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ngfmu import build
-from ngfmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.fmu import build
+from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC
 
 DEFAULT_FMU = build.DEFAULT_DIST / "NGDrift.fmu"
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from ngfmu.plots import plot_axis_trajectory
-    from ngfmu.simulation import ParameterError, simulate, write_csv
+    from ngfmu.plots.figures import plot_axis_trajectory
+    from ngfmu.run.simulation import ParameterError, simulate, write_csv
 
     if not args.fmu.is_file():
         print(f"error: {args.fmu} not found; run 'ngfmu build' first", file=sys.stderr)
@@ -48,7 +48,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from ngfmu.bench import run
+    from ngfmu.reports.bench import run
 
     if not args.fmu.is_file():
         print(f"error: {args.fmu} not found; run 'ngfmu build' first", file=sys.stderr)
@@ -67,7 +67,7 @@ def _fmus_present(dist: Path) -> bool:
 
 
 def _accuracy(args: argparse.Namespace) -> int:
-    from ngfmu.accuracy import run
+    from ngfmu.reports.accuracy import run
 
     if not _fmus_present(args.dist):
         return 1
@@ -76,7 +76,7 @@ def _accuracy(args: argparse.Namespace) -> int:
 
 
 def _paper(args: argparse.Namespace) -> int:
-    from ngfmu.paper import reproduce
+    from ngfmu.reports.paper import reproduce
 
     if not _fmus_present(args.dist):
         return 1
@@ -124,7 +124,7 @@ def parser() -> argparse.ArgumentParser:
                    help="the report (a .json with all figures is written beside it)")
     a.set_defaults(run=_accuracy)
 
-    from ngfmu import system
+    from ngfmu.run import system
 
     y = commands.add_parser("system", help="run a gyro + compensator scenario (TOML) on a "
                             "co-simulation engine")
@@ -139,7 +139,7 @@ def parser() -> argparse.ArgumentParser:
                    help="folder for fig1.png ... fig5.png and report.md")
     f.set_defaults(run=_paper)
 
-    from ngfmu import montecarlo
+    from ngfmu.run import montecarlo
 
     c = commands.add_parser("montecarlo", help="Monte Carlo error budget of a scenario on dask")
     montecarlo.add_arguments(c)

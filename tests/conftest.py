@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from ngfmu.build import build_all
+from ngfmu.fmu.build import build_all
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,7 @@
     python tests/fuzz.py --model NGDrift --runs 100000 [--seconds S] [--corpus DIR]
 
 For each model, the harness ``tests/c/fuzz_fmi2.c`` is linked with the model's staged
-sources (:func:`ngfmu.build.stage_sources`) and
+sources (:func:`ngfmu.fmu.build.stage_sources`) and
 
 * with clang and libFuzzer: built with ``-fsanitize=fuzzer,address,undefined
   -fno-sanitize-recover=all -g -O1`` and run coverage-guided for ``--runs`` inputs
@@ -40,8 +40,9 @@ try:
 except ModuleNotFoundError:  # run as a script from a checkout: python tests/fuzz.py
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ngfmu.build import SANITIZERS, WARNINGS, BuildError, compiler, fmi_headers_dir, stage_sources
-from ngfmu.variables import MODELS, ModelSpec
+from ngfmu.fmu.build import stage_sources
+from ngfmu.fmu.compiler import SANITIZERS, WARNINGS, BuildError, compiler, fmi_headers_dir
+from ngfmu.fmu.variables import MODELS, ModelSpec
 
 HARNESS = Path(__file__).resolve().parent / "c" / "fuzz_fmi2.c"
 BASE_FLAGS = ("-std=c99", "-g", "-O1")

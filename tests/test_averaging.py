@@ -1,5 +1,5 @@
 """Checks of the averaging compensator: sympy derivation (tools/derive_averaging.py) against
-model.md / second-order.md, and the numpy implementation (ngfmu.compensation) against the
+model.md / second-order.md, and the numpy implementation (ngfmu.models.compensation) against the
 derivation, the full model and the generated C code."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 import sympy as sp
 from scipy.integrate import solve_ivp
 
-from ngfmu import compensation as cm
+from ngfmu.models import compensation as cm
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -180,7 +180,7 @@ def test_second_order_averaged_equations_match_second_order_md():
     dmu, dsig = da.printed_second_order()
     assert da.is_zero(poly["A1_mu"] + poly["A2_mu"] - dmu)
     assert da.is_zero(poly["A1_sigma"] + poly["A2_sigma"] - dsig)
-    # and the numpy Omega, W of ngfmu.compensation are the same polynomials
+    # and the numpy Omega, W of ngfmu.models.compensation are the same polynomials
     rng = np.random.default_rng(4)
     fw = sp.lambdify([*PARS, da.MU], poly["W"])
     fo = sp.lambdify([*PARS, da.MU], poly["Omega"])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ngfmu.bench import fmi_overhead
+from ngfmu.reports.bench import fmi_overhead
 
 
 def test_fmi_overhead_driver_agrees_with_bare_loop():
@@ -16,7 +16,7 @@ def test_fmi_overhead_driver_agrees_with_bare_loop():
 
 
 def test_compensator_cost_driver_runs_every_method():
-    from ngfmu.bench import compensator_costs
+    from ngfmu.reports.bench import compensator_costs
 
     rows = {int(row["method"]): row for row in compensator_costs(repeats=1)}
     assert sorted(rows) == [1, 2, 3, 4]
@@ -26,7 +26,7 @@ def test_compensator_cost_driver_runs_every_method():
 
 
 def test_compensator_numpy_costs_cover_methods_1_to_3():
-    from ngfmu.bench import compensator_numpy_costs
+    from ngfmu.reports.bench import compensator_numpy_costs
 
     rows = compensator_numpy_costs(repeats=1)
     assert [int(row["method"]) for row in rows] == [1, 2, 3]
@@ -34,7 +34,7 @@ def test_compensator_numpy_costs_cover_methods_1_to_3():
 
 
 def test_fmpy_vs_driver_runs_both(ngdrift_fmu):
-    from ngfmu.bench import fmpy_vs_driver, format_table
+    from ngfmu.reports.bench import fmpy_vs_driver, format_table
 
     row = fmpy_vs_driver(ngdrift_fmu, days=2.0, repeats=1)
     assert row["outputs"] == 49

@@ -24,8 +24,9 @@ from pathlib import Path
 
 import pytest
 
-from ngfmu.build import SANITIZERS, WARNINGS, compiler, fmi_headers_dir, stage_sources
-from ngfmu.variables import NGDRIFT
+from ngfmu.fmu.build import stage_sources
+from ngfmu.fmu.compiler import SANITIZERS, WARNINGS, compiler, fmi_headers_dir
+from ngfmu.fmu.variables import NGDRIFT
 
 HARNESS = Path(__file__).resolve().parent / "c" / "test_fmi2_ngdrift.c"
 BASE_FLAGS = ("-std=c99", "-g", "-pthread")

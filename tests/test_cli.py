@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ngfmu.cli import main
-from ngfmu.variables import DAY
+from ngfmu.fmu.variables import DAY
 
 
 def test_simulate_writes_csv_and_plot(ngdrift_fmu, tmp_path, capsys):

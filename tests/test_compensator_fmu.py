@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from ngfmu import compensation
-from ngfmu.driver import FmuInstance
-from ngfmu.reference import DriftParameters, great_circle_angle
-from ngfmu.variables import COMPENSATION_METHOD, DAY, RAD_TO_ARCSEC
+from ngfmu.fmu.variables import COMPENSATION_METHOD, DAY, RAD_TO_ARCSEC
+from ngfmu.models import compensation
+from ngfmu.models.reference import DriftParameters, great_circle_angle
+from ngfmu.run.driver import FmuInstance
 
 DEG = math.pi / 180
 HAT = ["k_hat_x", "k_hat_y", "k_hat_z"]
@@ -213,7 +213,7 @@ def test_error_orders(compensator, drift, method, order):
 @pytest.mark.parametrize("expected", [1, 2, 3, 4])
 def test_the_four_regimes_against_long_runs_of_the_full_model(compensator, drift, expected):
     """The paper's section 3 table: where (3.1) sends the axis, the full model goes too."""
-    from ngfmu.paper import REGIME_CASES
+    from ngfmu.reports.paper import REGIME_CASES
 
     parameters = REGIME_CASES[expected]
     result, _ = predict(compensator, parameters, "first", days=1)

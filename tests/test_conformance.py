@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from fmpy.validation import validate_fmu
 
-from ngfmu.variables import MODELS
+from ngfmu.fmu.variables import MODELS
 
 
 @pytest.mark.parametrize("model", sorted(MODELS))

@@ -1,7 +1,7 @@
 """Symbolic (sympy) checks of the model equations of model.md sections 1-2.
 
 The printed scalar formulas (2.2)-(2.3) are transcribed here independently of
-``ngfmu.reference`` and shown to follow from the vector form dk/dtau = m; the
+``ngfmu.models.reference`` and shown to follow from the vector form dk/dtau = m; the
 reference implementation is then checked against these sympy expressions.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ngfmu import reference as ref
+from ngfmu.models import reference as ref
 
 MU, SIGMA, TAU, PHI = sp.symbols("mu sigma tau phi", real=True)
 M11, M12, M21, M22 = sp.symbols("m11 m12 m21 m22", real=True)

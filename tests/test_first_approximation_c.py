@@ -1,5 +1,5 @@
 """The C first approximation, fmu_src/core/first_approximation.c (methods 1 and 2 of the
-compensator), against ngfmu.compensation, an mpmath evaluation of the elementary solution of
+compensator), against ngfmu.models.compensation, an mpmath evaluation of the elementary solution of
 (3.1), scipy's DOP853 on (3.1), the regime table of model.md section 3 and the printed
 (3.2) + (3.4); and the same points under AddressSanitizer + UndefinedBehaviorSanitizer.
 
@@ -27,8 +27,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ngfmu import compensation as cm
-from ngfmu.build import SANITIZERS, compile_executable, sanitizers_unavailable
+from ngfmu.fmu.compiler import SANITIZERS, compile_executable, sanitizers_unavailable
+from ngfmu.models import compensation as cm
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
@@ -258,7 +258,7 @@ def results(library: ctypes.CDLL) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def numpy_results() -> np.ndarray:
-    """mu-bar, nu-bar, sigma-bar of ngfmu.compensation.first_approximation."""
+    """mu-bar, nu-bar, sigma-bar of ngfmu.models.compensation.first_approximation."""
     rows = []
     for c in CASES:
         fa = cm.first_approximation(c.p, np.array(c.taus))

@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from ngfmu.driver import FmuInstance
-from ngfmu.reference import (
+from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.models.reference import (
     DriftParameters,
     axis_angles,
     exact_m11_only,
     great_circle_angle,
     simulate_vector,
 )
-from ngfmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.run.driver import FmuInstance
 
 LIMIT_ARCSEC = 1e-3
 DEG = math.pi / 180

@@ -10,8 +10,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 
-from ngfmu.driver import FmuInstance
-from ngfmu.variables import DAY
+from ngfmu.fmu.variables import DAY
+from ngfmu.run.driver import FmuInstance
 
 OUTPUTS = ["k_x", "k_y", "k_z", "mu", "rho", "sigma", "drift_angle"]
 

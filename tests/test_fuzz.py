@@ -1,6 +1,6 @@
 """Short CI runs of the FMI fuzzer tests/c/fuzz_fmi2.c against every built model.
 
-Per model in :data:`ngfmu.variables.MODELS`:
+Per model in :data:`ngfmu.fmu.variables.MODELS`:
 
 (i)  the standalone driver built with the system compiler, AddressSanitizer and
      UndefinedBehaviorSanitizer, over pseudo-random call sequences (always available);
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from ngfmu.variables import MODELS
+from ngfmu.fmu.variables import MODELS
 
 SCRIPT = Path(__file__).resolve().parent / "fuzz.py"
 REPO = SCRIPT.parent.parent

@@ -6,8 +6,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2CoSimulation
 
-from ngfmu.driver import FmuInstance
-from ngfmu.variables import MODELS
+from ngfmu.fmu.variables import MODELS
+from ngfmu.run.driver import FmuInstance
 
 
 @pytest.fixture(params=sorted(MODELS))

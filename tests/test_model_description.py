@@ -9,8 +9,8 @@ import zipfile
 import fmpy
 import pytest
 
-from ngfmu.driver import FmuInstance
-from ngfmu.variables import MODELS
+from ngfmu.fmu.variables import MODELS
+from ngfmu.run.driver import FmuInstance
 
 
 @pytest.fixture(scope="module", params=sorted(MODELS))

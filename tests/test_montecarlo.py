@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ngfmu import montecarlo as mc
-from ngfmu.build import build_fmu
-from ngfmu.scenario import COEFFICIENTS, ScenarioError, scenario_from_dict
-from ngfmu.system import run_driver
-from ngfmu.variables import NGCOMPENSATOR, NGDRIFT
+from ngfmu.fmu.build import build_fmu
+from ngfmu.fmu.variables import NGCOMPENSATOR, NGDRIFT
+from ngfmu.run import montecarlo as mc
+from ngfmu.run.scenario import COEFFICIENTS, ScenarioError, scenario_from_dict
+from ngfmu.run.system import run_driver
 
 SCENARIO = {
     "gyro": {"m11": 0.01, "m12": 0.008, "m21": 0.006, "m22": 0.004},

@@ -18,16 +18,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ngfmu import platforms
-from ngfmu.build import (
+from ngfmu.fmu import platforms
+from ngfmu.fmu.build import stage_sources
+from ngfmu.fmu.compiler import (
     WARNINGS,
     BuildError,
     compile_shared_library,
     compiler,
     fmi_headers_dir,
-    stage_sources,
 )
-from ngfmu.variables import MODELS
+from ngfmu.fmu.variables import MODELS
 
 LOADER_SOURCE = Path(__file__).resolve().parent / "c" / "fmu_loader.c"
 SPEC = MODELS["NGDrift"]

@@ -1,4 +1,4 @@
-"""Numerical tests of the numpy/scipy reference implementation ``ngfmu.reference``."""
+"""Numerical tests of the numpy/scipy reference implementation ``ngfmu.models.reference``."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ngfmu import reference as ref
+from ngfmu.models import reference as ref
 
 U = 7.292115e-5
 SIDEREAL_DAY = 2.0 * math.pi / U  # s

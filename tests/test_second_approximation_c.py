@@ -1,5 +1,5 @@
 """The C method 3 of the compensator, fmu_src/core/second_approximation.c with the generated
-fmu_src/core/second_order_terms.[ch], against ngfmu.compensation.second_order_approximation;
+fmu_src/core/second_order_terms.[ch], against ngfmu.models.compensation.second_order_approximation;
 the same points under AddressSanitizer + UndefinedBehaviorSanitizer; the inversion at
 tau = 0; memcpy-safety of the state; the generated files are current.
 
@@ -33,8 +33,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ngfmu import compensation as cm
-from ngfmu.build import SANITIZERS, compile_executable, sanitizers_unavailable
+from ngfmu.fmu.compiler import SANITIZERS, compile_executable, sanitizers_unavailable
+from ngfmu.models import compensation as cm
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"

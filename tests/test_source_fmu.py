@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from fmpy.build import build_platform_binary
 
-from ngfmu.driver import FmuInstance
-from ngfmu.variables import DAY
+from ngfmu.fmu.variables import DAY
+from ngfmu.run.driver import FmuInstance
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy compiles source FMUs with cmake")

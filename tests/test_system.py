@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from ngfmu import system
-from ngfmu.scenario import Scenario, ScenarioError, load_scenario
-from ngfmu.variables import DAY
+from ngfmu.fmu.variables import DAY
+from ngfmu.run import system
+from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ENGINES = ("driver", "ssp", "container")

@@ -36,7 +36,7 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ngfmu import compensation as cm
+from ngfmu.models import compensation as cm
 
 EARTH_RATE = 7.292115e-5
 ARCSEC = 180.0 / math.pi * 3600.0

@@ -12,12 +12,12 @@ Writes, for each model, into ``tests/references/<Model>/``:
 Before anything is written, each result is checked against an independent computation
 and the script refuses (exit status 1, nothing written) if a check fails:
 
-* NGDrift against ``ngfmu.reference.simulate_vector`` (scipy DOP853): great-circle angle
+* NGDrift against ``ngfmu.models.reference.simulate_vector`` (scipy DOP853): great-circle angle
   of k <= 1e-9 rad; mu, rho, sigma, drift_angle derived from the reference axis <= 1e-9;
 * NGCompensator (method 3, the default) against
-  ``ngfmu.compensation.second_order_approximation``: great-circle angle of k_hat <= 1e-9
+  ``ngfmu.models.compensation.second_order_approximation``: great-circle angle of k_hat <= 1e-9
   rad, rho_hat and sigma_hat (mod 2 pi) <= 1e-9 rad, regime and mu_star as
-  ``ngfmu.compensation.regime`` / ``mu_star`` / ``limit_mu``; and its residual against
+  ``ngfmu.models.compensation.regime`` / ``mu_star`` / ``limit_mu``; and its residual against
   ``great_circle_angle`` of the inputs and the prediction with fmpy's timing (below).
 
 Timing of the inputs (fmpy, Co-Simulation): fmpy applies the inputs of time t_i before
@@ -43,9 +43,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ngfmu import compensation  # noqa: E402
-from ngfmu.reference import DriftParameters, great_circle_angle, simulate_vector  # noqa: E402
-from ngfmu.variables import MODELS  # noqa: E402
+from ngfmu.fmu.variables import MODELS  # noqa: E402
+from ngfmu.models import compensation  # noqa: E402
+from ngfmu.models.reference import DriftParameters, great_circle_angle, simulate_vector  # noqa: E402
 
 START_TIME = 0.0
 STOP_TIME = 3 * 86400.0
@@ -127,7 +127,7 @@ def check_drift(result: np.ndarray) -> list[str]:
 
 
 def check_compensator(result: np.ndarray, inputs: np.ndarray) -> list[str]:
-    """Problems of the NGCompensator run (method 3) against ngfmu.compensation."""
+    """Problems of the NGCompensator run (method 3) against ngfmu.models.compensation."""
     p = compensation.CompensatorParameters(**COMPENSATOR_PARAMETERS)
     spec = MODELS["NGCompensator"]
     problems = []
@@ -207,12 +207,12 @@ StepSize {STEP_SIZE!r} s (73 rows), RelTol {REL_TOL!r} (passed to fmi2SetupExper
 Each `_ref.csv` is the output of `fmpy.simulate_fmu` (fmpy {fmpy.__version__}) with these
 settings, every output in value-reference order, `%.17g`. Before writing, the script checks:
 
-- NGDrift against the scipy reference `ngfmu.reference.simulate_vector` (DOP853,
+- NGDrift against the scipy reference `ngfmu.models.reference.simulate_vector` (DOP853,
   rtol 1e-13): great-circle angle of k, and mu, rho, sigma (mod 2 pi), drift_angle, each
   within {LIMIT_INDEPENDENT:g} rad;
-- NGCompensator against `ngfmu.compensation.second_order_approximation`: k_hat
+- NGCompensator against `ngfmu.models.compensation.second_order_approximation`: k_hat
   (great-circle), rho_hat, sigma_hat (mod 2 pi) and mu_star within {LIMIT_INDEPENDENT:g},
-  regime exactly `ngfmu.compensation.regime`;
+  regime exactly `ngfmu.models.compensation.regime`;
 - NGCompensator's residual against `great_circle_angle(inputs, k_hat)` within
   {LIMIT_RESIDUAL:g} rad, with fmpy's timing.
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 
-from ngfmu.variables import DAY, MODELS, ModelSpec
+from ngfmu.fmu.variables import DAY, MODELS, ModelSpec
 
 
 class ParameterError(ValueError):

@@ -95,7 +95,7 @@ class ParametersLike(Protocol):
 
 @dataclass(frozen=True)
 class CompensatorParameters:
-    """Inputs of the compensator (``ngfmu.reference.DriftParameters`` works as well).
+    """Inputs of the compensator (``ngfmu.models.reference.DriftParameters`` works as well).
 
     Attributes:
         m11: axial mass unbalance coefficient (dimensionless).

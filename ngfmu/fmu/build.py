@@ -2,7 +2,7 @@
 
 Each FMU is the generic FMI layer (``fmu_src/fmi``), its model glue
 (``fmu_src/models/<Model>``), the math core it uses (``fmu_src/core``) and the
-variable table generated from :mod:`ngfmu.variables`. The FMI headers are the ones
+variable table generated from :mod:`ngfmu.fmu.variables`. The FMI headers are the ones
 shipped with the installed fmpy package.
 """
 
@@ -10,43 +10,25 @@ from __future__ import annotations
 
 import argparse
 import html
-import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
-import fmpy
+from ngfmu.fmu import codegen, platforms
+from ngfmu.fmu.compiler import BuildError, compile_shared_library
+from ngfmu.fmu.container import build_container
+from ngfmu.fmu.variables import MODELS, ModelSpec
 
-from ngfmu import codegen, platforms
-from ngfmu.variables import MODELS, ModelSpec
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 FMU_SRC = REPO_ROOT / "fmu_src"
 DEFAULT_DIST = REPO_ROOT / "dist"
 LAYER_SOURCE = "fmi/fmi2_cosim.c"
 GENERATED_TABLE = "model_variables.c"
 
-WARNINGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wstrict-prototypes",
-            "-Wmissing-prototypes", "-Wdouble-promotion")
-SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-              "-fno-omit-frame-pointer")
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
-
-
-class BuildError(RuntimeError):
-    """The C compiler is missing or rejected the sources."""
-
-
-def fmi_headers_dir() -> Path:
-    """The folder of the FMI 2.0 headers that ship with fmpy."""
-    path = Path(fmpy.__file__).parent / "c-code"
-    if not (path / "fmi2Functions.h").is_file():
-        raise BuildError(f"fmpy at {path.parent} ships no FMI 2.0 headers (c-code/fmi2Functions.h)")
-    return path
 
 
 def _model_dir(spec: ModelSpec) -> Path:
@@ -81,57 +63,6 @@ def stage_sources(spec: ModelSpec, destination: Path) -> list[str]:
     (destination / "model_variables.h").write_text(codegen.c_header(spec))
     (destination / GENERATED_TABLE).write_text(codegen.c_table(spec))
     return [*c_files, GENERATED_TABLE]
-
-
-def compiler() -> str:
-    """The system C compiler: $CC, else cc, gcc or clang."""
-    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if candidate and shutil.which(candidate):
-            return candidate
-    raise BuildError("no C compiler found: install gcc (Debian: apt-get install gcc) or set CC")
-
-
-def _compile(sources_dir: Path, c_files: Sequence[str], output: Path,
-             flags: Sequence[str]) -> Path:
-    output.parent.mkdir(parents=True, exist_ok=True)
-    command = [
-        compiler(), "-std=c99", "-O2", *WARNINGS, *flags, "-I", str(sources_dir),
-        "-I", str(fmi_headers_dir()), *(str(sources_dir / name) for name in c_files),
-        "-o", str(output), "-lm",
-    ]
-    result = subprocess.run(command, capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        raise BuildError(f"compiling {output.name} failed:\n{' '.join(command)}\n{result.stderr}")
-    return output
-
-
-def compile_shared_library(sources_dir: Path, c_files: Sequence[str], output: Path,
-                           extra_flags: Sequence[str] = ()) -> Path:
-    """Compile ``c_files`` of ``sources_dir`` into the shared library ``output``."""
-    return _compile(sources_dir, c_files, output,
-                    ["-fPIC", "-shared", "-fvisibility=hidden", *extra_flags])
-
-
-def sanitizers_unavailable(workdir: Path) -> str | None:
-    """Why programs built with :data:`SANITIZERS` cannot run here, or None if they can."""
-    probe = workdir / "sanitizer_probe.c"
-    probe.write_text("int main(void) { return 0; }\n")
-    binary = workdir / "sanitizer_probe"
-    result = subprocess.run([compiler(), *SANITIZERS, str(probe), "-o", str(binary)],
-                            capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        return f"the compiler cannot link the sanitizers: {result.stderr.strip()[-300:]}"
-    result = subprocess.run([str(binary)], capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        return f"a sanitized program does not run here: {result.stderr.strip()[-300:]}"
-    return None
-
-
-def compile_executable(sources_dir: Path, c_files: Sequence[str], output: Path,
-                       extra_flags: Sequence[str] = ()) -> Path:
-    """Compile a test or benchmark program from ``c_files`` (names in ``sources_dir`` or
-    absolute paths) with the FMU's warnings and headers."""
-    return _compile(sources_dir, c_files, output, extra_flags)
 
 
 def documentation(spec: ModelSpec) -> str:
@@ -217,8 +148,6 @@ def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
         raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
     built = [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
     if models is None and not extra_flags:
-        from ngfmu.system import build_container
-
         built.append(build_container(dist, dist / "NGSystem.fmu"))
     return built
 

@@ -1,7 +1,7 @@
 """Monte Carlo error budgets: many gyro + compensator runs with sampled inputs, on dask.
 
 ``ngfmu montecarlo SCENARIO.toml --runs N --out DIR [--scheduler ADDRESS]`` reads the
-scenario (:mod:`ngfmu.scenario`) and its ``[montecarlo]`` table::
+scenario (:mod:`ngfmu.run.scenario`) and its ``[montecarlo]`` table::
 
     [montecarlo]            # every key optional; defaults in brackets
     seed = 0                # [0]     integer >= 0: the whole study is a function of it
@@ -29,7 +29,7 @@ single-threaded worker process per core by default, or the scheduler at ADDRESS)
 worker process compiles (once, into a cache folder) and loads the C batch runner
 ``fmu_src/batch/ngfmu_batch.c``, which dlopens the two FMU binaries and reuses one
 instance of each with fmi2Reset; the loaded runner is cached per process. Couplings and
-results are those of :func:`ngfmu.system.run_driver` (Gauss-Seidel, no delay), with the
+results are those of :func:`ngfmu.run.system.run_driver` (Gauss-Seidel, no delay), with the
 residual at every communication point of ``[run] step_s``.
 
 Each finished batch goes to ``DIR/batches/batch_<i>.npz``; a rerun with the same
@@ -60,16 +60,17 @@ from typing import Any
 
 import numpy as np
 
-from ngfmu.scenario import (
+from ngfmu.fmu import build, compiler
+from ngfmu.fmu.variables import DAY, MODELS, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
+from ngfmu.run.scenario import (
     COEFFICIENTS,
     Scenario,
     ScenarioError,
     read_toml,
     scenario_from_dict,
 )
-from ngfmu.variables import DAY, MODELS, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
 
-BATCH_SOURCE = Path(__file__).resolve().parent.parent / "fmu_src" / "batch" / "ngfmu_batch.c"
+BATCH_SOURCE = Path(__file__).resolve().parents[2] / "fmu_src" / "batch" / "ngfmu_batch.c"
 PERCENTILES = (50.0, 95.0, 99.7)
 SUMMARY_COLUMNS = (
     "run", *(f"{m}_true" for m in COEFFICIENTS), *(f"{m}_estimate" for m in COEFFICIENTS),
@@ -189,10 +190,8 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 def batch_library() -> Path:
     """Compile ``ngfmu_batch.c`` into the cache (once per source and flags); its path."""
-    from ngfmu import build
-
-    headers = build.fmi_headers_dir()
-    flags = ["-std=c99", "-O2", *build.WARNINGS, "-fPIC", "-shared"]
+    headers = compiler.fmi_headers_dir()
+    flags = ["-std=c99", "-O2", *compiler.WARNINGS, "-fPIC", "-shared"]
     source = BATCH_SOURCE.read_bytes()
     key = hashlib.sha256(repr((source, flags, str(headers))).encode()).hexdigest()[:16]
     library = cache_dir() / "batch" / key / "ngfmu_batch.so"
@@ -201,7 +200,7 @@ def batch_library() -> Path:
     library.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=library.parent, suffix=".so")
     os.close(fd)
-    command = [build.compiler(), *flags, "-I", str(headers), str(BATCH_SOURCE), "-o", tmp,
+    command = [compiler.compiler(), *flags, "-I", str(headers), str(BATCH_SOURCE), "-o", tmp,
                "-lm", "-ldl"]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     if result.returncode != 0:
@@ -516,8 +515,6 @@ def plot_percentiles(times: np.ndarray, levels: np.ndarray, runs: int, scenario:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``ngfmu montecarlo SCENARIO.toml --runs N --out DIR``."""
-    from ngfmu import build
-
     parser.add_argument("scenario", type=Path,
                         help="the TOML scenario file, with an optional [montecarlo] table")
     parser.add_argument("--runs", type=int, required=True, help="number of runs (> 0)")

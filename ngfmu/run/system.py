@@ -4,7 +4,7 @@ Three engines couple the two FMUs with a fixed communication step h (``[run] ste
 at the points t_i = i h, i = 0 .. n (t_n the first point at or after the run length):
 
 ``driver`` (:func:`run_driver`)
-    Two :class:`ngfmu.driver.FmuInstance` objects stepped in lock-step in Python,
+    Two :class:`ngfmu.run.driver.FmuInstance` objects stepped in lock-step in Python,
     Gauss-Seidel: NGDrift steps t_i -> t_i+1, its k(t_i+1) is set as k_meas, then
     NGCompensator steps t_i -> t_i+1. No delay: the compensator's own ``residual``
     read after its step is angle(k(t_i+1), k_hat(t_i+1)). The reference.
@@ -46,10 +46,7 @@ k and the k_hat of the same row, i.e. at the same instant t_i whatever the engin
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import shutil
-import subprocess
 import sys
 import tempfile
 import time as _time
@@ -61,17 +58,28 @@ from pathlib import Path
 
 import numpy as np
 
-from ngfmu.reference import great_circle_angle
-from ngfmu.scenario import Scenario
-from ngfmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
+from ngfmu.fmu import build
+from ngfmu.fmu.container import build_container
+from ngfmu.fmu.variables import (
+    AXIS,
+    DAY,
+    LINKS,
+    NGCOMPENSATOR,
+    NGDRIFT,
+    PREDICTION,
+    RAD_TO_ARCSEC,
+    ModelSpec,
+)
+from ngfmu.models.reference import great_circle_angle
+from ngfmu.plots.figures import plot_system_axes, plot_system_residual
+from ngfmu.run.driver import FmuInstance
+from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario
+from ngfmu.run.simulation import write_csv
 
 COLUMNS: tuple[str, ...] = ("time", "k_x", "k_y", "k_z", "k_hat_x", "k_hat_y", "k_hat_z",
                             "residual")
 """The columns of every engine's result (SI units: s, unit vectors, rad)."""
 
-AXIS = ("k_x", "k_y", "k_z")
-PREDICTION = ("k_hat_x", "k_hat_y", "k_hat_z")
-LINKS = tuple((f"k_{a}", f"k_meas_{a}") for a in "xyz")
 """The connections NGDrift.k_<a> -> NGCompensator.k_meas_<a>."""
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -124,8 +132,6 @@ class Progress:
 
 def run_driver(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
     """Couple the two FMUs in Python, Gauss-Seidel; exact at the communication points."""
-    from ngfmu.driver import FmuInstance
-
     fmu_dir = Path(fmu_dir)
     times = np.asarray(scenario.times)
     k = np.empty((len(times), 3))
@@ -305,53 +311,6 @@ def _one_step(scenario: Scenario) -> Scenario:
 # --------------------------------------------------------------------------- container
 
 
-def container_description(step_s: float) -> dict:
-    """The fmucontainer JSON description of NGSystem.fmu (sequential, explicit wiring)."""
-    description: dict = {
-        "name": "NGSystem.fmu", "step_size": step_s, "sequential": True,
-        "auto_link": False, "auto_input": False, "auto_output": False,
-        "auto_parameter": False, "auto_local": False,
-        "fmu": ["NGDrift.fmu", "NGCompensator.fmu"],
-        "link": [["NGDrift.fmu", start, "NGCompensator.fmu", end] for start, end in LINKS],
-        "input": [], "output": [],
-    }
-    for spec in (NGDRIFT, NGCOMPENSATOR):
-        fmu = f"{spec.identifier}.fmu"
-        for var in spec.variables:
-            if var.causality == "parameter":
-                description["input"].append([f"{spec.identifier}.{var.name}", fmu, var.name])
-            elif var.causality == "output":
-                description["output"].append([fmu, var.name, f"{spec.identifier}.{var.name}"])
-    return description
-
-
-def build_container(fmu_dir: str | Path, out: str | Path, step_s: float = 600.0) -> Path:
-    """Make the container FMU ``out`` (e.g. dist/NGSystem.fmu) with ``fmucontainer``.
-
-    ``step_s`` is the container's internal (fixed) step; run it with communication steps
-    that are multiples of it.
-    """
-    fmu_dir = Path(fmu_dir)
-    out = Path(out)
-    exe = Path(sys.executable).with_name("fmucontainer")
-    command = [str(exe)] if exe.is_file() else [sys.executable, "-m",
-                                                 "fmu_manipulation_toolbox.cli.fmucontainer"]
-    with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
-        work = Path(tmp)
-        for spec in (NGDRIFT, NGCOMPENSATOR):
-            shutil.copy(fmu_dir / f"{spec.identifier}.fmu", work)
-        (work / "NGSystem.json").write_text(json.dumps(container_description(step_s), indent=1))
-        done = subprocess.run([*command, "-container", "NGSystem.json", "-fmu-directory", "."],
-                              cwd=work, capture_output=True, text=True, check=False)
-        built = work / "NGSystem.fmu"
-        if done.returncode != 0 or not built.is_file():
-            raise RuntimeError(f"fmucontainer failed ({done.returncode}):\n"
-                               f"{done.stdout}{done.stderr}")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(built, out)
-    return out
-
-
 def container_start_values(scenario: Scenario) -> dict[str, float]:
     """The container's parameter values for ``scenario``, by container variable name."""
     values = {f"NGDrift.{n}": v for n, v in scenario.drift_parameters().items()}
@@ -396,83 +355,20 @@ def run_engine(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) 
     return engines[scenario.engine](scenario, fmu_dir, progress=progress)
 
 
-def plot_axes(result: np.ndarray, path: str | Path, title: str) -> Path:
-    """True and predicted axis on the unit sphere and their (sigma, rho) tracks."""
-    from ngfmu import plots  # sets the Agg backend
-
-    plt = plots.plt
-    k = np.column_stack([result[n] for n in AXIS])
-    k_hat = np.column_stack([result[n] for n in PREDICTION])
-    fig = plt.figure(figsize=(12, 5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    u, v = np.mgrid[0 : 2 * np.pi : 37j, 0 : np.pi : 19j]
-    ax.plot_wireframe(np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v),
-                      color="0.85", linewidth=0.5)
-    ax.plot(*k.T, color="C0", linewidth=1.4, label="true axis k (NGDrift)")
-    ax.plot(*k_hat.T, color="C1", linewidth=1.0, linestyle="--",
-            label="predicted axis k_hat (NGCompensator)")
-    ax.scatter(*k[0], color="C2", s=30, label="start")
-    ax.set_xlabel(r"$\xi_1$")
-    ax.set_ylabel(r"$\xi_2$")
-    ax.set_zlabel(r"$\xi_3$ (Earth's axis)")
-    ax.set_box_aspect((1, 1, 1))
-    ax.legend(loc="upper left", fontsize="small")
-    ax.set_title("Axis on the unit sphere (inertial frame)")
-    track = fig.add_subplot(1, 2, 2)
-    for vec, style, label in ((k, "-", "true k"), (k_hat, "--", "predicted k_hat")):
-        rho = np.degrees(np.arctan2(np.hypot(vec[:, 0], vec[:, 1]), vec[:, 2]))
-        sigma = np.degrees(np.unwrap(np.arctan2(vec[:, 1], vec[:, 0])))
-        track.plot(sigma, rho, linestyle=style, label=label)
-    track.invert_yaxis()
-    track.set_xlabel(r"azimuth $\sigma$ (deg)")
-    track.set_ylabel(r"polar distance $\rho$ from the Earth's axis (deg)")
-    track.grid(True, alpha=0.4)
-    track.legend(fontsize="small")
-    track.set_title("Track of the axis tip")
-    fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def plot_residual(result: np.ndarray, path: str | Path, title: str) -> Path:
-    """The residual (arcsec) against time (days)."""
-    from ngfmu import plots
-
-    plt = plots.plt
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(result["time"] / DAY, result["residual"] * RAD_TO_ARCSEC, color="C3")
-    ax.set_xlabel("time (days)")
-    ax.set_ylabel("residual angle(k, k_hat) (arcsec)")
-    ax.grid(True, alpha=0.4)
-    ax.set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
 def run_scenario(scenario: Scenario, fmu_dir: str | Path, out_dir: str | Path,
                  progress: bool = True) -> dict[str, Path]:
     """Run ``scenario``; write out_dir/results.csv, axes.png and residual.png.
 
     Returns the paths written, by kind ("csv", "axes", "residual").
     """
-    from ngfmu.simulation import write_csv
-
     out_dir = Path(out_dir)
     result = run_engine(scenario, fmu_dir, progress=progress)
     title = (f"{scenario.name}: method {scenario.method}, engine {scenario.engine}, "
              f"{scenario.days:g} d, step {scenario.step_s:g} s")
     return {
         "csv": write_csv(result, out_dir / "results.csv"),
-        "axes": plot_axes(result, out_dir / "axes.png", title),
-        "residual": plot_residual(result, out_dir / "residual.png", title),
+        "axes": plot_system_axes(result, out_dir / "axes.png", title),
+        "residual": plot_system_residual(result, out_dir / "residual.png", title),
     }
 
 
@@ -481,8 +377,6 @@ def run_scenario(scenario: Scenario, fmu_dir: str | Path, out_dir: str | Path,
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``ngfmu system SCENARIO.toml --out DIR``."""
-    from ngfmu import build
-
     parser.add_argument("scenario", type=Path, help="the TOML scenario file")
     parser.add_argument("--out", type=Path, default=Path("out/system"),
                         help="folder for results.csv and the plots (default: %(default)s)")
@@ -498,8 +392,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``ngfmu system``: 0 on success, 1 if the FMUs are missing, 2 on a bad scenario."""
     from dataclasses import replace
-
-    from ngfmu.scenario import ScenarioError, load_scenario
 
     missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu")
                if not (args.dist / n).is_file()]

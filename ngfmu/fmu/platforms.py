@@ -1,9 +1,9 @@
 """Cross-compile the FMU binaries for Windows and macOS, and inspect binaries.
 
 Three FMI 2.0 platforms are built from the same staged sources
-(:func:`ngfmu.build.stage_sources`):
+(:func:`ngfmu.fmu.build.stage_sources`):
 
-- ``linux64``: the system C compiler, as :func:`ngfmu.build.compile_shared_library`.
+- ``linux64``: the system C compiler, as :func:`ngfmu.fmu.compiler.compile_shared_library`.
 - ``win64``: MinGW-w64 (``x86_64-w64-mingw32-gcc``); libgcc is linked statically, so the
   DLL needs nothing but Windows system DLLs (KERNEL32, msvcrt).
 - ``darwin64``: a universal x86_64 + arm64 dylib, both slices compiled with the
@@ -28,9 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-# Imported as a module, and its names looked up at call time, so that ngfmu.build may
-# import this module at its top without a circular-import failure.
-from ngfmu import build as _build
+from ngfmu.fmu import compiler as cc
 
 FMI2_COMMON_FUNCTIONS: tuple[str, ...] = (
     "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging",
@@ -65,7 +63,7 @@ WIN64_FLAGS: tuple[str, ...] = (
     "-Wl,--disable-auto-image-base",  # no image base hashed from the output path
     "-s",
 )
-"""Extra flags of the win64 build (after :data:`ngfmu.build.WARNINGS`)."""
+"""Extra flags of the win64 build (after :data:`ngfmu.fmu.compiler.WARNINGS`)."""
 
 WINDOWS_SYSTEM_DLLS: frozenset[str] = frozenset({
     "kernel32.dll", "msvcrt.dll", "ucrtbase.dll", "ntdll.dll", "user32.dll",
@@ -139,7 +137,7 @@ class Target:
 def _run(command: Sequence[str], what: str) -> None:
     result = subprocess.run(list(command), capture_output=True, text=True, check=False)
     if result.returncode != 0:
-        raise _build.BuildError(f"compiling {what} failed:\n{' '.join(command)}\n"
+        raise cc.BuildError(f"compiling {what} failed:\n{' '.join(command)}\n"
                                 f"{result.stdout}{result.stderr}")
 
 
@@ -148,19 +146,19 @@ def _sources(sources_dir: Path, c_files: Sequence[str]) -> list[str]:
 
 
 def _includes(sources_dir: Path) -> list[str]:
-    return ["-I", str(sources_dir), "-I", str(_build.fmi_headers_dir())]
+    return ["-I", str(sources_dir), "-I", str(cc.fmi_headers_dir())]
 
 
 def _linux_toolchain() -> list[str] | None:
     try:
-        return [_build.compiler()]
-    except _build.BuildError:
+        return [cc.compiler()]
+    except cc.BuildError:
         return None
 
 
 def _build_linux(_compiler: list[str], sources_dir: Path, c_files: Sequence[str],
                  output: Path) -> None:
-    _build.compile_shared_library(sources_dir, c_files, output)
+    cc.compile_shared_library(sources_dir, c_files, output)
 
 
 def _mingw_toolchain() -> list[str] | None:
@@ -170,12 +168,12 @@ def _mingw_toolchain() -> list[str] | None:
 
 def _build_win64(compiler: list[str], sources_dir: Path, c_files: Sequence[str],
                  output: Path) -> None:
-    _run([*compiler, "-std=c99", "-O2", "-shared", "-fvisibility=hidden", *_build.WARNINGS,
+    _run([*compiler, "-std=c99", "-O2", "-shared", "-fvisibility=hidden", *cc.WARNINGS,
           *WIN64_FLAGS, *_includes(sources_dir), *_sources(sources_dir, c_files),
           "-o", str(output), "-lm"], output.name)
     foreign = non_system_imports(output)
     if foreign:
-        raise _build.BuildError(f"{output.name} depends on non-system DLLs {foreign}; "
+        raise cc.BuildError(f"{output.name} depends on non-system DLLs {foreign}; "
                                 "they must be linked statically")
 
 
@@ -194,7 +192,7 @@ def _build_darwin64(zig: list[str], sources_dir: Path, c_files: Sequence[str],
             thin = Path(tmp) / f"{output.stem}.{arch}{output.suffix}"
             command = [
                 *zig, "cc", "-target", f"{_ZIG_ARCH[arch]}-macos.{minimum}",
-                "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", *_build.WARNINGS,
+                "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", *cc.WARNINGS,
                 f"-Wl,-install_name,@rpath/{output.name}",
                 "-Wl,-S",  # no debug map (it names the source paths): reproducible
                 *_includes(sources_dir), *_sources(sources_dir, c_files), "-o", str(thin),
@@ -208,15 +206,15 @@ def _build_darwin64(zig: list[str], sources_dir: Path, c_files: Sequence[str],
             if process.returncode != 0:
                 failures.append(f"{arch}:\n{' '.join(command)}\n{log}")
         if failures:
-            raise _build.BuildError(f"compiling {output.name} failed:\n" + "\n".join(failures))
+            raise cc.BuildError(f"compiling {output.name} failed:\n" + "\n".join(failures))
         write_fat_macho([thin.read_bytes() for _arch, thin, _c, _p in jobs], output)
     versions = macos_min_versions(output)
     if versions != MACOS_MIN_VERSIONS:
-        raise _build.BuildError(f"{output.name} has slices/minimum macOS {versions}, "
+        raise cc.BuildError(f"{output.name} has slices/minimum macOS {versions}, "
                                 f"expected {MACOS_MIN_VERSIONS}")
     foreign = sorted(set(imported_libraries(output)) - MACOS_SYSTEM_LIBRARIES)
     if foreign:
-        raise _build.BuildError(f"{output.name} links non-system libraries {foreign}")
+        raise cc.BuildError(f"{output.name} links non-system libraries {foreign}")
 
 
 TARGETS: dict[str, Target] = {
@@ -252,15 +250,15 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
     :data:`FMI2_CS_FUNCTIONS` exported and no other name (but the
     :data:`MACHO_LINKER_SYMBOLS` of a dylib), only system libraries imported
     (and for darwin64 both slices with their minimum macOS). Raises
-    :class:`ngfmu.build.BuildError` when the toolchain is missing or a check fails.
+    :class:`ngfmu.fmu.build.BuildError` when the toolchain is missing or a check fails.
     """
     if isinstance(target, str):
         if target not in TARGETS:
-            raise _build.BuildError(f"unknown platform {target!r}; known: {sorted(TARGETS)}")
+            raise cc.BuildError(f"unknown platform {target!r}; known: {sorted(TARGETS)}")
         target = TARGETS[target]
     compiler = target.toolchain()
     if compiler is None:
-        raise _build.BuildError(target.missing)
+        raise cc.BuildError(target.missing)
     output.parent.mkdir(parents=True, exist_ok=True)
     target.builder(compiler, sources_dir, c_files, output)
     exported = exported_symbols(output)
@@ -268,7 +266,7 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
     tolerated = MACHO_LINKER_SYMBOLS if target.suffix == ".dylib" else frozenset()
     extra = sorted(name for name in exported - tolerated if not name.startswith("fmi2"))
     if missing or extra:
-        raise _build.BuildError(f"{output.name}: missing exports {missing}, "
+        raise cc.BuildError(f"{output.name}: missing exports {missing}, "
                                 f"unexpected exports {extra}")
     return output
 

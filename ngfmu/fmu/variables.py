@@ -2,7 +2,7 @@
 
 Both the ``modelDescription.xml`` and the C value-reference table of each FMU are
 generated from the :class:`ModelSpec` objects in this module (see
-:mod:`ngfmu.codegen`), so the XML and the binary cannot drift apart.
+:mod:`ngfmu.fmu.codegen`), so the XML and the binary cannot drift apart.
 
 Value references are assigned in declaration order, unique across all types.
 """
@@ -14,15 +14,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from ngfmu.units import DAY, EARTH_RATE, RAD_TO_ARCSEC, RAD_TO_DEG
+
 VariableType = Literal["Real", "Integer", "Boolean", "Enumeration"]
 Causality = Literal["parameter", "input", "output", "independent"]
 Variability = Literal["constant", "fixed", "tunable", "discrete", "continuous"]
-
-EARTH_RATE = 7.292115e-5
-"""Default rotation rate of the Earth, rad/s."""
-
-DAY = 86400.0
-"""One (solar) day in seconds."""
 
 
 @dataclass(frozen=True)
@@ -36,9 +32,6 @@ class Unit:
     base: dict[str, int]
     display: dict[str, float] = field(default_factory=dict)
 
-
-RAD_TO_DEG = 180.0 / math.pi
-RAD_TO_ARCSEC = 3600.0 * RAD_TO_DEG
 
 UNITS: tuple[Unit, ...] = (
     Unit("rad", {"rad": 1}, {"deg": RAD_TO_DEG, "arcsec": RAD_TO_ARCSEC}),
@@ -273,3 +266,13 @@ NGCOMPENSATOR = ModelSpec(
 )
 
 MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT, NGCOMPENSATOR)}
+
+
+AXIS = ("k_x", "k_y", "k_z")
+"""NGDrift's outputs of the rotor axis, in the inertial frame."""
+
+PREDICTION = ("k_hat_x", "k_hat_y", "k_hat_z")
+"""NGCompensator's outputs of the predicted axis."""
+
+LINKS = tuple((f"k_{a}", f"k_meas_{a}") for a in "xyz")
+"""The coupled system's connections: NGDrift's output to NGCompensator's input."""

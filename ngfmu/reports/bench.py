@@ -20,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ngfmu.build import REPO_ROOT, compile_executable, stage_sources
-from ngfmu.compensation import EARTH_RATE, predict_axis
-from ngfmu.driver import FmuInstance
-from ngfmu.reference import DriftParameters, great_circle_angle, simulate_vector
-from ngfmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
+from ngfmu.fmu.build import REPO_ROOT, stage_sources
+from ngfmu.fmu.compiler import compile_executable
+from ngfmu.fmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
+from ngfmu.models.compensation import EARTH_RATE, predict_axis
+from ngfmu.models.reference import DriftParameters, great_circle_angle, simulate_vector
+from ngfmu.run.driver import FmuInstance
 
 TOLERANCE_LADDER = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12, 1e-13)
 BENCH_CASE = dict(m11=0.01, m12=0.01, m21=0.01, m22=0.01, latitude=0.7853981633974483,
@@ -131,7 +132,7 @@ def compensator_costs(repeats: int = 5) -> list[dict[str, float]]:
 
 
 def compensator_numpy_costs(repeats: int = 5) -> list[dict[str, float]]:
-    """numpy cost per output time of methods 1-3 (ngfmu.compensation.predict_axis).
+    """numpy cost per output time of methods 1-3 (ngfmu.models.compensation.predict_axis).
 
     The case and output times of benchmarks/bench_compensator.c (BENCH_CASE, 720 hourly
     times over 30 days); one vectorised call over all times, best of ``repeats``, divided

@@ -21,7 +21,7 @@ Tables and keys (every key is optional; the default is given in brackets)::
     step_s = 600.0  # [600.0] communication step in seconds, > 0 and at most the run length;
                     #         it need not divide the run: the run ends at the first
                     #         communication point at or after `days`
-    engine = "ssp"  # ["ssp"] one of ssp | container | driver (see ngfmu.system)
+    engine = "ssp"  # ["ssp"] one of ssp | container | driver (see ngfmu.run.system)
 
 Unknown tables or keys, wrong types and out-of-range values raise :class:`ScenarioError`
 with a message naming the table and key, e.g. ``[site] latitude_deg = 95: must be in
@@ -40,13 +40,13 @@ try:
 except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib  # type: ignore[no-redef]
 
-from ngfmu.variables import COEFFICIENT_BOUND, COMPENSATION_METHOD, DAY
+from ngfmu.fmu.variables import COEFFICIENT_BOUND, COMPENSATION_METHOD, DAY
 
 METHODS: tuple[str, ...] = tuple(name for name, _ in COMPENSATION_METHOD.items)
 """The compensation methods, in the order of their enumeration values 0..4."""
 
 ENGINES: tuple[str, ...] = ("ssp", "container", "driver")
-"""The co-simulation engines of :mod:`ngfmu.system`."""
+"""The co-simulation engines of :mod:`ngfmu.run.system`."""
 
 COEFFICIENTS: tuple[str, ...] = ("m11", "m12", "m21", "m22")
 
@@ -147,7 +147,7 @@ def _choice(table: str, key: str, value: Any, choices: tuple[str, ...]) -> str:
 
 
 OTHER_TABLES = ("montecarlo",)
-"""Tables that other readers check (ngfmu.montecarlo); a single run ignores them."""
+"""Tables that other readers check (ngfmu.run.montecarlo); a single run ignores them."""
 
 
 def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:

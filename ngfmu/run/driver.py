@@ -29,7 +29,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
-from ngfmu.simulation import check_parameters, model_spec
+from ngfmu.run.simulation import check_parameters, model_spec
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 

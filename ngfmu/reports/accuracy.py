@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ngfmu.driver import FmuInstance
-from ngfmu.reference import great_circle_angle
-from ngfmu.variables import COMPENSATION_METHOD, DAY, RAD_TO_ARCSEC
+from ngfmu.fmu.variables import COMPENSATION_METHOD, DAY, RAD_TO_ARCSEC
+from ngfmu.models.reference import great_circle_angle
+from ngfmu.run.driver import FmuInstance
 
 HORIZONS_DAYS = (1, 3, 30)
 LATITUDES_DEG = (-60, -30, 0, 30, 60)

@@ -1,0 +1,63 @@
+"""The coupled FMU ``NGSystem.fmu``: NGDrift and NGCompensator in one container.
+
+Made by fmu-manipulation-toolbox's ``fmucontainer`` in sequential mode (the measurement
+reaches the compensator in the same step), wired as :data:`ngfmu.fmu.variables.LINKS`.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from ngfmu.fmu.variables import LINKS, NGCOMPENSATOR, NGDRIFT
+
+
+def container_description(step_s: float) -> dict:
+    """The fmucontainer JSON description of NGSystem.fmu (sequential, explicit wiring)."""
+    description: dict = {
+        "name": "NGSystem.fmu", "step_size": step_s, "sequential": True,
+        "auto_link": False, "auto_input": False, "auto_output": False,
+        "auto_parameter": False, "auto_local": False,
+        "fmu": ["NGDrift.fmu", "NGCompensator.fmu"],
+        "link": [["NGDrift.fmu", start, "NGCompensator.fmu", end] for start, end in LINKS],
+        "input": [], "output": [],
+    }
+    for spec in (NGDRIFT, NGCOMPENSATOR):
+        fmu = f"{spec.identifier}.fmu"
+        for var in spec.variables:
+            if var.causality == "parameter":
+                description["input"].append([f"{spec.identifier}.{var.name}", fmu, var.name])
+            elif var.causality == "output":
+                description["output"].append([fmu, var.name, f"{spec.identifier}.{var.name}"])
+    return description
+
+
+def build_container(fmu_dir: str | Path, out: str | Path, step_s: float = 600.0) -> Path:
+    """Make the container FMU ``out`` (e.g. dist/NGSystem.fmu) with ``fmucontainer``.
+
+    ``step_s`` is the container's internal (fixed) step; run it with communication steps
+    that are multiples of it.
+    """
+    fmu_dir = Path(fmu_dir)
+    out = Path(out)
+    exe = Path(sys.executable).with_name("fmucontainer")
+    command = [str(exe)] if exe.is_file() else [sys.executable, "-m",
+                                                 "fmu_manipulation_toolbox.cli.fmucontainer"]
+    with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
+        work = Path(tmp)
+        for spec in (NGDRIFT, NGCOMPENSATOR):
+            shutil.copy(fmu_dir / f"{spec.identifier}.fmu", work)
+        (work / "NGSystem.json").write_text(json.dumps(container_description(step_s), indent=1))
+        done = subprocess.run([*command, "-container", "NGSystem.json", "-fmu-directory", "."],
+                              cwd=work, capture_output=True, text=True, check=False)
+        built = work / "NGSystem.fmu"
+        if done.returncode != 0 or not built.is_file():
+            raise RuntimeError(f"fmucontainer failed ({done.returncode}):\n"
+                               f"{done.stdout}{done.stderr}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(built, out)
+    return out
