@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ngfmu.errors import USAGE_ERROR_EXIT_CODE, UserError
 from ngfmu.fmu import build
 from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC
 
@@ -148,9 +149,13 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ngfmu`` command."""
+    """Entry point of the ``ngfmu`` command; a :class:`UserError` is one line and exit 2."""
     args = parser().parse_args(argv)
-    return args.run(args)
+    try:
+        return args.run(args)
+    except UserError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return USAGE_ERROR_EXIT_CODE
 
 
 if __name__ == "__main__":

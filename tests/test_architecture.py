@@ -16,7 +16,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent.parent / "ngfmu"
 # Rank of each layer: a module may import its own layer's modules and those of lower rank.
 # Two layers of the same rank are independent of each other.
 NGFMU_LAYERS: dict[str, int] = {
-    "base": 0,      # ngfmu/__init__.py, ngfmu/units.py
+    "base": 0,      # ngfmu/__init__.py, ngfmu/units.py, ngfmu/errors.py
     "fmu": 1,       # the FMU toolchain
     "models": 1,    # the independent numpy/scipy models
     "plots": 2,     # figures (may name the FMUs' variables)
@@ -24,7 +24,7 @@ NGFMU_LAYERS: dict[str, int] = {
     "reports": 4,   # paper, accuracy, benchmarks
     "cli": 5,       # the command line
 }
-NGFMU_ROOT_MODULES = {"__init__": "base", "units": "base", "cli": "cli"}
+NGFMU_ROOT_MODULES = {"__init__": "base", "units": "base", "errors": "base", "cli": "cli"}
 
 
 def module_name(package_dir: Path, path: Path) -> str:

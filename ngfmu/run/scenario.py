@@ -40,6 +40,7 @@ try:
 except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib  # type: ignore[no-redef]
 
+from ngfmu.errors import UserError
 from ngfmu.fmu.variables import COEFFICIENT_BOUND, COMPENSATION_METHOD, DAY
 
 METHODS: tuple[str, ...] = tuple(name for name, _ in COMPENSATION_METHOD.items)
@@ -51,7 +52,7 @@ ENGINES: tuple[str, ...] = ("ssp", "container", "driver")
 COEFFICIENTS: tuple[str, ...] = ("m11", "m12", "m21", "m22")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError, ValueError):
     """A scenario file that cannot be read or has a bad table, key or value."""
 
 

@@ -9,10 +9,11 @@ from pathlib import Path
 import fmpy
 import numpy as np
 
+from ngfmu.errors import UserError
 from ngfmu.fmu.variables import DAY, MODELS, ModelSpec
 
 
-class ParameterError(ValueError):
+class ParameterError(UserError, ValueError):
     """A parameter name or value that the FMU would reject."""
 
 
