@@ -2,7 +2,7 @@
 of the DLL under wine that must agree with the linux64 build.
 
 Each test skips, saying what to install, when its toolchain (MinGW-w64, zig from the
-ziglang wheel, wine) is missing. The binaries are built once per module.
+ziglang wheel, llvm-lipo, wine) is missing. The binaries are built once per module.
 """
 
 from __future__ import annotations
@@ -135,6 +135,48 @@ def test_win64_dll_imports_only_windows_system_dlls(win64_dll):
     assert "kernel32.dll" in {name.lower() for name in imports}
     assert not [name for name in imports if re.match(r"(?i)lib(gcc|winpthread|stdc)", name)]
     assert platforms.non_system_imports(win64_dll) == [], imports
+
+
+def _helper_import_library(tmp_path: Path, command: list[str], name: str) -> Path:
+    definition = tmp_path / "helper.def"
+    definition.write_text("LIBRARY helper.dll\nEXPORTS\n    helper_value\n")
+    library = tmp_path / name
+    subprocess.run([*command, "-d", str(definition), "-l", str(library), "-m", "i386:x86-64"],
+                   check=True, capture_output=True)
+    return library
+
+
+def test_imports_and_delay_imports_of_another_dll_are_non_system(tmp_path):
+    """A DLL that links helper.dll, once directly (MinGW's ld) and once delay-loaded
+    (lld-link: GNU ld leaves the delay import directory empty): both name it."""
+    dlltool = shutil.which("llvm-dlltool") or shutil.which("llvm-dlltool-14")
+    if platforms.available_targets()["win64"] or platforms._zig_toolchain() is None \
+            or dlltool is None or shutil.which("clang-14") is None:
+        pytest.skip("needs MinGW-w64, zig (pip install ziglang), clang-14 and llvm-dlltool "
+                    "(apt-get install clang llvm)")
+    source = tmp_path / "probe.c"
+    source.write_text("int helper_value(void);\n"
+                      "__declspec(dllexport) int probe(void) { return helper_value(); }\n"
+                      # the delay-load runtime, never called: only the tables are read
+                      "void *__delayLoadHelper2(const void *d, void **f);\n"
+                      "void *__delayLoadHelper2(const void *d, void **f) "
+                      "{ (void)d; return *f; }\n")
+    direct = tmp_path / "direct.dll"
+    subprocess.run([platforms.MINGW_CC, "-shared", str(source), "-o", str(direct),
+                    str(_helper_import_library(tmp_path, [dlltool], "libhelper.a"))],
+                   check=True, capture_output=True)
+    obj = tmp_path / "probe.obj"
+    subprocess.run(["clang-14", "--target=x86_64-pc-windows-msvc", "-c", str(source),
+                    "-o", str(obj)], check=True, capture_output=True)
+    delayed = tmp_path / "delayed.dll"
+    subprocess.run([*platforms._zig_toolchain(), "lld-link", "/dll", "/noentry",
+                    "/nodefaultlib", "/delayload:helper.dll", f"/out:{delayed}", str(obj),
+                    str(_helper_import_library(tmp_path, [dlltool], "helper.lib"))],
+                   check=True, capture_output=True)
+    for dll in (direct, delayed):
+        assert "probe" in platforms.exported_symbols(dll), dll.name
+        assert platforms.non_system_imports(dll) == ["helper.dll"], dll.name
+    assert platforms.imported_libraries(delayed) == ["helper.dll"]
 
 
 def test_win64_dll_under_wine_matches_linux64(win64_dll, linux64_so, tmp_path):
@@ -280,3 +322,27 @@ def test_missing_toolchains_are_reported_with_what_to_install(monkeypatch):
     assert "pip install ziglang" in (status["darwin64"] or "")
     with pytest.raises(BuildError, match="mingw"):
         platforms.compile_for("win64", Path("."), [], Path("never.dll"))
+
+
+def test_missing_llvm_lipo_skips_darwin64_with_what_to_install(monkeypatch):
+    if platforms._zig_toolchain() is None:
+        pytest.skip("zig not found; pip install ziglang")
+    monkeypatch.setenv("PATH", "/nonexistent")
+    monkeypatch.setattr(platforms.glob, "glob", lambda _pattern: [])
+    assert platforms.lipo() is None
+    assert platforms.available_targets()["darwin64"] == platforms.LIPO_MISSING
+    assert "apt-get install --no-install-recommends llvm" in platforms.LIPO_MISSING
+    with pytest.raises(BuildError, match="llvm-lipo not found"):
+        platforms.compile_for("darwin64", Path("."), [], Path("never.dylib"))
+
+
+def test_lipo_is_found_under_its_versioned_debian_names(monkeypatch, tmp_path):
+    for name in ("llvm-lipo-13", "llvm-lipo-99", "llvm-lipo-98"):
+        (tmp_path / name).write_text("#!/bin/sh\n")
+        (tmp_path / name).chmod(0o755)
+    (tmp_path / "llvm-lipo-100").write_text("not executable")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    assert platforms.lipo() == str(tmp_path / "llvm-lipo-99")
+    (tmp_path / "llvm-lipo").write_text("#!/bin/sh\n")
+    (tmp_path / "llvm-lipo").chmod(0o755)
+    assert platforms.lipo() == str(tmp_path / "llvm-lipo")

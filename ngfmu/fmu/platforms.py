@@ -8,25 +8,29 @@ Three FMI 2.0 platforms are built from the same staged sources
   DLL needs nothing but Windows system DLLs (KERNEL32, msvcrt).
 - ``darwin64``: a universal x86_64 + arm64 dylib, both slices compiled with the
   ``zig cc`` clang that the PyPI package ``ziglang`` ships (it brings the macOS libSystem
-  stubs, so no SDK is needed) and joined by a small pure-Python fat-binary writer.
+  stubs, so no SDK is needed) and joined by ``llvm-lipo`` (Debian's ``llvm``).
 
 Only the ``fmi2*`` functions are exported (``-fvisibility=hidden``; on Windows only the
 ``__declspec(dllexport)`` functions of ``fmi2Functions.h``). :func:`exported_symbols`,
 :func:`imported_libraries` and :func:`macos_min_versions` read ELF, PE and Mach-O
-(thin or fat) files in pure Python, so checking a binary needs no platform tools.
+(thin or fat) files with LIEF, so checking a binary needs no platform tools.
 """
 
 from __future__ import annotations
 
+import glob
 import importlib.util
+import os
+import re
 import shutil
-import struct
 import subprocess
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+import lief
 
 from ngfmu.fmu import compiler as cc
 
@@ -83,26 +87,10 @@ MACOS_MIN_VERSIONS: dict[str, str] = {"x86_64": "10.13", "arm64": "11.0"}
 
 _ZIG_ARCH = {"x86_64": "x86_64", "arm64": "aarch64"}
 
-# Mach-O constants (<mach-o/loader.h>, <mach-o/fat.h>, <mach/machine.h>).
-_MH_MAGIC_64 = 0xFEEDFACF
-_FAT_MAGIC = 0xCAFEBABE
-_FAT_MAGIC_64 = 0xCAFEBABF
-_CPU_TYPES = {0x01000007: "x86_64", 0x0100000C: "arm64"}
-_FAT_ALIGN = 14  # 2**14: the page size of arm64 macOS, and what lipo uses for both
-_LC_SYMTAB = 0x2
-_LC_LOAD_DYLIB = 0xC
-_LC_LAZY_LOAD_DYLIB = 0x20
-_LC_DYLD_INFO = 0x22
-_LC_DYLD_INFO_ONLY = 0x80000022
-_LC_LOAD_WEAK_DYLIB = 0x80000018
-_LC_REEXPORT_DYLIB = 0x8000001F
-_LC_LOAD_UPWARD_DYLIB = 0x80000023
-_LC_DYLD_EXPORTS_TRIE = 0x80000033
-_LC_VERSION_MIN_MACOSX = 0x24
-_LC_BUILD_VERSION = 0x32
-_PLATFORM_MACOS = 1
-_DYLIB_COMMANDS = (_LC_LOAD_DYLIB, _LC_LAZY_LOAD_DYLIB, _LC_LOAD_WEAK_DYLIB,
-                   _LC_REEXPORT_DYLIB, _LC_LOAD_UPWARD_DYLIB)
+_FAT_ALIGN = 14  # log2 of the alignment of each slice in the universal dylib
+
+LIPO_MISSING = ("darwin64: llvm-lipo not found; install Debian's llvm "
+                "(apt-get install --no-install-recommends llvm) or put llvm-lipo on PATH")
 
 
 class BinaryFormatError(ValueError):
@@ -117,8 +105,10 @@ class Target:
     """An FMI 2.0 platform: where its binary goes in the FMU and how it is compiled.
 
     ``toolchain`` returns the command prefix of the compiler, or None when it is not
-    installed; ``missing`` then says what to install. ``builder`` compiles with that
-    prefix: ``builder(compiler, sources_dir, c_files, output)``.
+    installed; ``missing`` then says what to install. ``tools`` are the other programs
+    the build runs: (finder, what to install), the finder returning None when the program
+    is missing. ``builder`` compiles with the compiler prefix:
+    ``builder(compiler, sources_dir, c_files, output)``.
     """
 
     platform: str
@@ -128,6 +118,13 @@ class Target:
     toolchain: Callable[[], list[str] | None]
     missing: str
     builder: Callable[[list[str], Path, Sequence[str], Path], None]
+    tools: tuple[tuple[Callable[[], str | None], str], ...] = ()
+
+    def missing_tools(self) -> str | None:
+        """What to install before this platform can be built, or None when nothing."""
+        messages = [] if self.toolchain() else [self.missing]
+        messages += [missing for find, missing in self.tools if find() is None]
+        return "; ".join(messages) or None
 
     def binary_path(self, identifier: str) -> str:
         """The path of the binary inside the FMU, e.g. ``binaries/win64/NGDrift.dll``."""
@@ -184,6 +181,46 @@ def _zig_toolchain() -> list[str] | None:
     return [path] if path else None
 
 
+def lipo() -> str | None:
+    """The ``llvm-lipo`` executable, or None when it is not installed.
+
+    Debian's ``llvm`` package puts it on PATH only as ``llvm-lipo-<version>`` and as
+    ``llvm-lipo`` in ``/usr/lib/llvm-<version>/bin``; the newest version wins.
+    """
+    found = shutil.which("llvm-lipo")
+    if found:
+        return found
+    patterns = [str(Path(entry) / "llvm-lipo-*")
+                for entry in os.environ.get("PATH", "").split(os.pathsep) if entry]
+    patterns.append("/usr/lib/llvm-*/bin/llvm-lipo")
+    versions = {}
+    for pattern in patterns:
+        for path in glob.glob(pattern):
+            match = re.search(r"llvm-(?:lipo-)?(\d+)(?:/bin/llvm-lipo)?$", path)
+            if match and os.access(path, os.X_OK):
+                versions.setdefault(int(match.group(1)), path)
+    return versions[max(versions)] if versions else None
+
+
+def write_fat_macho(images: Sequence[Path], output: Path) -> Path:
+    """Join the thin Mach-O files ``images`` into the universal (fat) binary ``output``
+    with ``llvm-lipo -create``.
+
+    Every slice is aligned to 2**14, the page size of arm64 macOS (llvm-lipo would put an
+    x86_64 slice at 2**12): that keeps the layout, and the bytes, of the dylibs this
+    project wrote before it used llvm-lipo.
+    """
+    tool = lipo()
+    if tool is None:
+        raise cc.BuildError(LIPO_MISSING)
+    command = [tool, "-create", *map(str, images), "-output", str(output)]
+    for image in images:
+        for piece in macho_slices(image):
+            command += ["-segalign", piece.arch, f"{1 << _FAT_ALIGN:x}"]
+    _run(command, output.name)
+    return output
+
+
 def _build_darwin64(zig: list[str], sources_dir: Path, c_files: Sequence[str],
                     output: Path) -> None:
     with tempfile.TemporaryDirectory(prefix="ngfmu-darwin64-") as tmp:
@@ -207,7 +244,7 @@ def _build_darwin64(zig: list[str], sources_dir: Path, c_files: Sequence[str],
                 failures.append(f"{arch}:\n{' '.join(command)}\n{log}")
         if failures:
             raise cc.BuildError(f"compiling {output.name} failed:\n" + "\n".join(failures))
-        write_fat_macho([thin.read_bytes() for _arch, thin, _c, _p in jobs], output)
+        write_fat_macho([thin for _arch, thin, _c, _p in jobs], output)
     versions = macos_min_versions(output)
     if versions != MACOS_MIN_VERSIONS:
         raise cc.BuildError(f"{output.name} has slices/minimum macOS {versions}, "
@@ -230,7 +267,7 @@ TARGETS: dict[str, Target] = {
         Target("darwin64", ".dylib", _zig_toolchain,
                "darwin64: zig not found; pip install ziglang (into the Python that runs "
                "the build) or put zig on PATH",
-               _build_darwin64),
+               _build_darwin64, ((lipo, LIPO_MISSING),)),
     )
 }
 """Every platform this project builds, by FMI platform name."""
@@ -238,8 +275,7 @@ TARGETS: dict[str, Target] = {
 
 def available_targets() -> dict[str, str | None]:
     """For each platform: None when its toolchain is installed, else what to install."""
-    return {name: None if target.toolchain() else target.missing
-            for name, target in TARGETS.items()}
+    return {name: target.missing_tools() for name, target in TARGETS.items()}
 
 
 def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
@@ -256,9 +292,10 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
         if target not in TARGETS:
             raise cc.BuildError(f"unknown platform {target!r}; known: {sorted(TARGETS)}")
         target = TARGETS[target]
+    missing = target.missing_tools()
     compiler = target.toolchain()
-    if compiler is None:
-        raise cc.BuildError(target.missing)
+    if missing or compiler is None:
+        raise cc.BuildError(missing or target.missing)
     output.parent.mkdir(parents=True, exist_ok=True)
     target.builder(compiler, sources_dir, c_files, output)
     exported = exported_symbols(output)
@@ -274,139 +311,27 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
 # ---- reading binaries --------------------------------------------------------------
 
 
-def _kind(data: bytes) -> str:
-    if data[:4] == b"\x7fELF":
-        return "elf"
-    if data[:2] == b"MZ":
-        return "pe"
-    if len(data) >= 4 and struct.unpack_from(">I", data)[0] in (_FAT_MAGIC, _FAT_MAGIC_64):
-        return "fat"
-    if len(data) >= 4 and struct.unpack_from("<I", data)[0] == _MH_MAGIC_64:
-        return "macho"
-    raise BinaryFormatError("not an ELF, PE or 64-bit little-endian Mach-O file")
+def _quiet() -> lief.logging.Scoped:
+    # zig writes an empty LC_FUNCTION_STARTS, which LIEF reports on stderr while parsing
+    # ("Can't read value at offset"); a file LIEF cannot read still fails loudly below.
+    return lief.logging.level_scope(lief.logging.LEVEL.CRITICAL)
 
 
-def _cstring(data: bytes, offset: int) -> str:
-    end = data.find(b"\0", offset)
-    if offset < 0 or offset >= len(data) or end < 0:
-        raise BinaryFormatError(f"string at offset {offset} is out of bounds")
-    return data[offset:end].decode("utf-8", "replace")
-
-
-# ELF64 little endian (the linux64 .so)
-
-
-def _elf_sections(data: bytes) -> list[tuple[int, int, int, int]]:
-    """(type, offset, size, link) of every section of an ELF64 little-endian file."""
-    if data[4] != 2 or data[5] != 1:
-        raise BinaryFormatError("only ELF64 little-endian files are supported")
-    shoff, = struct.unpack_from("<Q", data, 0x28)
-    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
-    sections = []
-    for i in range(shnum):
-        _name, kind, _flags, _addr, offset, size, link = struct.unpack_from(
-            "<IIQQQQI", data, shoff + i * shentsize)
-        sections.append((kind, offset, size, link))
-    return sections
-
-
-def _elf_exports(data: bytes) -> set[str]:
-    sections = _elf_sections(data)
-    names = set()
-    for kind, offset, size, link in sections:
-        if kind != 11:  # SHT_DYNSYM
-            continue
-        strtab = sections[link][1]
-        for entry in range(offset, offset + size, 24):
-            name, info, other, shndx = struct.unpack_from("<IBBH", data, entry)
-            binding, visibility = info >> 4, other & 3
-            # defined, STB_GLOBAL/STB_WEAK, STV_DEFAULT/STV_PROTECTED
-            if name and shndx != 0 and binding in (1, 2) and visibility in (0, 3):
-                names.add(_cstring(data, strtab + name))
-    return names
-
-
-def _elf_needed(data: bytes) -> list[str]:
-    sections = _elf_sections(data)
-    needed = []
-    for kind, offset, size, link in sections:
-        if kind != 6:  # SHT_DYNAMIC
-            continue
-        strtab = sections[link][1]
-        for entry in range(offset, offset + size, 16):
-            tag, value = struct.unpack_from("<qQ", data, entry)
-            if tag == 0:
-                break
-            if tag == 1:  # DT_NEEDED
-                needed.append(_cstring(data, strtab + value))
-    return needed
-
-
-# PE32+ / PE32 (the win64 .dll)
-
-
-def _pe_layout(data: bytes) -> tuple[list[tuple[int, int]], list[tuple[int, int, int]]]:
-    """The data directories (rva, size) and sections (rva, span, file offset) of a PE."""
-    pe, = struct.unpack_from("<I", data, 0x3C)
-    if data[pe:pe + 4] != b"PE\0\0":
-        raise BinaryFormatError("MZ file without a PE header")
-    n_sections, = struct.unpack_from("<H", data, pe + 6)
-    optional_size, = struct.unpack_from("<H", data, pe + 20)
-    optional = pe + 24
-    magic, = struct.unpack_from("<H", data, optional)
-    if magic == 0x20B:  # PE32+
-        count_at, first = optional + 108, optional + 112
-    elif magic == 0x10B:  # PE32
-        count_at, first = optional + 92, optional + 96
-    else:
-        raise BinaryFormatError(f"unknown PE optional header magic {magic:#x}")
-    count, = struct.unpack_from("<I", data, count_at)
-    directories = [struct.unpack_from("<II", data, first + 8 * i) for i in range(count)]
-    sections = []
-    for i in range(n_sections):
-        vsize, rva, raw_size, raw_offset = struct.unpack_from(
-            "<IIII", data, optional + optional_size + 40 * i + 8)
-        sections.append((rva, max(vsize, raw_size), raw_offset))
-    return directories, sections
-
-
-def _pe_offset(sections: list[tuple[int, int, int]], rva: int) -> int:
-    for start, span, raw_offset in sections:
-        if start <= rva < start + span:
-            return rva - start + raw_offset
-    raise BinaryFormatError(f"RVA {rva:#x} lies in no section")
-
-
-def _pe_exports(data: bytes) -> set[str]:
-    directories, sections = _pe_layout(data)
-    rva, size = directories[0] if directories else (0, 0)
-    if not size:
-        return set()
-    table = _pe_offset(sections, rva)
-    n_names, = struct.unpack_from("<I", data, table + 24)
-    names_rva, = struct.unpack_from("<I", data, table + 32)
-    names_at = _pe_offset(sections, names_rva) if n_names else 0
-    return {_cstring(data, _pe_offset(sections, struct.unpack_from("<I", data,
-                                                                   names_at + 4 * i)[0]))
-            for i in range(n_names)}
-
-
-def _pe_imports(data: bytes) -> list[str]:
-    directories, sections = _pe_layout(data)
-    names = []
-    # (directory index, descriptor size, offset of the name RVA): imports, delay imports
-    for index, entry_size, name_field in ((1, 20, 12), (13, 32, 4)):
-        if index >= len(directories) or not directories[index][1]:
-            continue
-        entry = _pe_offset(sections, directories[index][0])
-        while any(data[entry:entry + entry_size]):
-            name_rva, = struct.unpack_from("<I", data, entry + name_field)
-            names.append(_cstring(data, _pe_offset(sections, name_rva)))
-            entry += entry_size
-    return names
-
-
-# Mach-O 64-bit little endian, thin or fat (the darwin64 .dylib)
+def _parse(binary: Path) -> lief.ELF.Binary | lief.PE.Binary | lief.MachO.FatBinary:
+    """The ELF or PE image, or the Mach-O slices (one for a thin file), of ``binary``."""
+    path = str(binary)
+    with _quiet():
+        if lief.is_elf(path):
+            parsed = lief.ELF.parse(path)
+        elif lief.is_pe(path):
+            parsed = lief.PE.parse(path)
+        elif lief.is_macho(path):
+            parsed = lief.MachO.parse(path)
+        else:
+            raise BinaryFormatError(f"{binary} is not an ELF, PE or Mach-O file")
+    if parsed is None:
+        raise BinaryFormatError(f"{binary} is malformed (LIEF cannot parse it)")
+    return parsed
 
 
 @dataclass(frozen=True)
@@ -425,127 +350,43 @@ class MachOSlice:
     """Minimum macOS: LC_BUILD_VERSION minos, else LC_VERSION_MIN_MACOSX."""
 
 
-def _uleb128(data: bytes, offset: int) -> tuple[int, int]:
-    value = shift = 0
-    while True:
-        if offset >= len(data):
-            raise BinaryFormatError("truncated ULEB128 in the export trie")
-        byte = data[offset]
-        offset += 1
-        value |= (byte & 0x7F) << shift
-        shift += 7
-        if byte < 0x80:
-            return value, offset
+_CPU_TYPES = {0x01000007: "x86_64", 0x0100000C: "arm64"}
+_LC = lief.MachO.LoadCommand.TYPE
+_DYLIB_COMMANDS = frozenset({_LC.LOAD_DYLIB, _LC.LAZY_LOAD_DYLIB, _LC.LOAD_WEAK_DYLIB,
+                             _LC.REEXPORT_DYLIB, _LC.LOAD_UPWARD_DYLIB})
 
 
-def _trie_exports(data: bytes, start: int, size: int) -> set[str]:
-    """Symbol names of a dyld export trie (LC_DYLD_INFO export / LC_DYLD_EXPORTS_TRIE)."""
-    trie = data[start:start + size]
-    names: set[str] = set()
-    pending = [(0, b"")]
-    visited = set()
-    while pending:
-        node, prefix = pending.pop()
-        if node in visited or node >= len(trie):
-            raise BinaryFormatError("malformed export trie")
-        visited.add(node)
-        terminal_size, offset = _uleb128(trie, node)
-        if terminal_size:
-            names.add(prefix.decode("utf-8", "replace"))
-        offset += terminal_size
-        n_children = trie[offset]
-        offset += 1
-        for _ in range(n_children):
-            end = trie.index(b"\0", offset)
-            edge = trie[offset:end]
-            child, offset = _uleb128(trie, end + 1)
-            pending.append((child, prefix + edge))
-    return names
-
-
-def _symtab_exports(data: bytes, symoff: int, nsyms: int, stroff: int) -> set[str]:
-    names = set()
-    for i in range(nsyms):
-        strx, n_type = struct.unpack_from("<IB", data, symoff + 16 * i)
-        # not a debug entry, external, not private external, defined in a section
-        if n_type & 0xE0 == 0 and n_type & 0x01 and not n_type & 0x10 and n_type & 0x0E == 0x0E:
-            names.add(_cstring(data, stroff + strx))
-    return names
-
-
-def _version(encoded: int) -> str:
-    major, minor, patch = encoded >> 16, (encoded >> 8) & 0xFF, encoded & 0xFF
+def _version(parts: Sequence[int]) -> str:
+    major, minor, patch = parts
     return f"{major}.{minor}.{patch}" if patch else f"{major}.{minor}"
 
 
-def _thin_slice(data: bytes) -> MachOSlice:
-    if len(data) < 32 or struct.unpack_from("<I", data)[0] != _MH_MAGIC_64:
-        raise BinaryFormatError("not a 64-bit little-endian Mach-O image")
-    _magic, cputype, cpusubtype, _filetype, ncmds = struct.unpack_from("<5I", data)
-    offset = 32
-    trie: tuple[int, int] | None = None
-    symtab: tuple[int, int, int] | None = None
-    libraries = []
+def _slice(image: lief.MachO.Binary) -> MachOSlice:
     build_minos = version_min = None
-    for _ in range(ncmds):
-        cmd, cmdsize = struct.unpack_from("<II", data, offset)
-        if cmd in (_LC_DYLD_INFO, _LC_DYLD_INFO_ONLY):
-            export_off, export_size = struct.unpack_from("<II", data, offset + 40)
-            if export_size:
-                trie = (export_off, export_size)
-        elif cmd == _LC_DYLD_EXPORTS_TRIE:
-            trie = struct.unpack_from("<II", data, offset + 8)
-        elif cmd == _LC_SYMTAB:
-            symoff, nsyms, stroff = struct.unpack_from("<III", data, offset + 8)
-            symtab = (symoff, nsyms, stroff)
-        elif cmd in _DYLIB_COMMANDS:
-            name_offset, = struct.unpack_from("<I", data, offset + 8)
-            libraries.append(_cstring(data[:offset + cmdsize], offset + name_offset))
-        elif cmd == _LC_BUILD_VERSION:
-            platform, minos = struct.unpack_from("<II", data, offset + 8)
-            if platform == _PLATFORM_MACOS:
-                build_minos = _version(minos)
-        elif cmd == _LC_VERSION_MIN_MACOSX:
-            version_min = _version(struct.unpack_from("<I", data, offset + 8)[0])
-        if cmdsize < 8:
-            raise BinaryFormatError("malformed load command")
-        offset += cmdsize
-    if trie is not None:
-        exports = _trie_exports(data, *trie)
-    elif symtab is not None:
-        exports = _symtab_exports(data, *symtab)
-    else:
-        exports = set()
+    for command in image.commands:
+        if (isinstance(command, lief.MachO.BuildVersion)
+                and command.platform == lief.MachO.BuildVersion.PLATFORMS.MACOS):
+            build_minos = _version(command.minos)
+        elif (isinstance(command, lief.MachO.VersionMin)
+              and command.command == _LC.VERSION_MIN_MACOSX):
+            version_min = _version(command.version)
+    cputype = int(image.header.cpu_type)
     return MachOSlice(
-        arch=_CPU_TYPES.get(cputype, f"{cputype:#x}"), cputype=cputype, cpusubtype=cpusubtype,
-        exports=frozenset(name[1:] if name.startswith("_") else name for name in exports),
-        libraries=tuple(libraries), min_macos=build_minos or version_min)
-
-
-def _macho_images(data: bytes) -> list[bytes]:
-    magic, = struct.unpack_from(">I", data)
-    if magic not in (_FAT_MAGIC, _FAT_MAGIC_64):
-        return [data]
-    count, = struct.unpack_from(">I", data, 4)
-    images = []
-    for i in range(count):
-        if magic == _FAT_MAGIC:
-            _cpu, _sub, offset, size, _align = struct.unpack_from(">5I", data, 8 + 20 * i)
-        else:
-            _cpu, _sub, offset, size, _align, _reserved = struct.unpack_from(
-                ">IIQQII", data, 8 + 32 * i)
-        if offset + size > len(data):
-            raise BinaryFormatError("fat slice extends beyond the end of the file")
-        images.append(data[offset:offset + size])
-    return images
+        arch=_CPU_TYPES.get(cputype, f"{cputype:#x}"), cputype=cputype,
+        cpusubtype=int(image.header.cpu_subtype),
+        exports=frozenset(name[1:] if name.startswith("_") else name
+                          for name in (symbol.name for symbol in image.exported_symbols)),
+        libraries=tuple(library.name for library in image.libraries
+                        if library.command in _DYLIB_COMMANDS),
+        min_macos=build_minos or version_min)
 
 
 def macho_slices(binary: Path) -> list[MachOSlice]:
     """The architectures of a Mach-O file: one for a thin image, each of a fat one."""
-    data = binary.read_bytes()
-    if _kind(data) not in ("macho", "fat"):
+    parsed = _parse(binary)
+    if not isinstance(parsed, lief.MachO.FatBinary):
         raise BinaryFormatError(f"{binary} is not a Mach-O file")
-    return [_thin_slice(image) for image in _macho_images(data)]
+    return [_slice(image) for image in parsed]
 
 
 def macos_min_versions(binary: Path) -> dict[str, str | None]:
@@ -553,61 +394,42 @@ def macos_min_versions(binary: Path) -> dict[str, str | None]:
     return {piece.arch: piece.min_macos for piece in macho_slices(binary)}
 
 
-def write_fat_macho(images: Sequence[bytes], output: Path) -> Path:
-    """Join thin 64-bit Mach-O ``images`` into the universal (fat) binary ``output``.
-
-    The layout is the one of ``lipo -create``: a big-endian ``fat_header`` (magic
-    0xcafebabe, number of architectures), one ``fat_arch`` {cputype, cpusubtype,
-    offset, size, align} per image, then the images, each at a multiple of 2**14.
-    """
-    header = struct.pack(">II", _FAT_MAGIC, len(images))
-    entries = b""
-    body = b""
-    offset = 8 + 20 * len(images)
-    seen = set()
-    for image in images:
-        if len(image) < 32 or struct.unpack_from("<I", image)[0] != _MH_MAGIC_64:
-            raise BinaryFormatError("write_fat_macho takes 64-bit little-endian Mach-O images")
-        cputype, cpusubtype = struct.unpack_from("<II", image, 4)
-        if cputype in seen:
-            raise BinaryFormatError(f"two images of CPU type {cputype:#x}")
-        seen.add(cputype)
-        start = -(-offset // (1 << _FAT_ALIGN)) * (1 << _FAT_ALIGN)
-        body += b"\0" * (start - offset) + image
-        entries += struct.pack(">5I", cputype, cpusubtype, start, len(image), _FAT_ALIGN)
-        offset = start + len(image)
-    output.write_bytes(header + entries + body)
-    return output
-
-
 def exported_symbols(binary: Path) -> set[str]:
-    """The names a shared library exports, read without external tools.
+    """The names a shared library exports (read with LIEF).
 
-    ELF: defined global/weak default-visibility symbols of ``.dynsym``; PE: the names of
-    the export directory; Mach-O: the dyld export trie (else the external defined
-    symbols of LC_SYMTAB), without the leading underscore; for a fat file the union of
-    its slices (see :func:`macho_slices` for each).
+    ELF: defined global/weak default- or protected-visibility symbols of ``.dynsym``;
+    PE: the names of the export directory; Mach-O: the symbols LIEF finds exported (dyld
+    export trie and LC_SYMTAB), without the leading underscore; for a fat file the union
+    of its slices (see :func:`macho_slices` for each).
     """
-    data = binary.read_bytes()
-    kind = _kind(data)
-    if kind == "elf":
-        return _elf_exports(data)
-    if kind == "pe":
-        return _pe_exports(data)
-    return {name for image in _macho_images(data) for name in _thin_slice(image).exports}
+    parsed = _parse(binary)
+    if isinstance(parsed, lief.ELF.Binary):
+        exportable = (lief.ELF.Symbol.BINDING.GLOBAL, lief.ELF.Symbol.BINDING.WEAK)
+        visible = (lief.ELF.Symbol.VISIBILITY.DEFAULT, lief.ELF.Symbol.VISIBILITY.PROTECTED)
+        return {symbol.name for symbol in parsed.dynamic_symbols
+                if symbol.name and symbol.shndx != 0  # SHN_UNDEF: imported
+                and symbol.binding in exportable and symbol.visibility in visible}
+    if isinstance(parsed, lief.PE.Binary):
+        export = parsed.get_export() if parsed.has_exports else None
+        # LIEF names an ordinal-only forwarder by its target ("shlwapi.Foo"), marking it
+        # extern but not forwarded: that is no name of the export directory
+        return {entry.name for entry in export.entries
+                if entry.name and (entry.is_forwarded or not entry.is_extern)} if export else set()
+    return {name for image in parsed for name in _slice(image).exports}
 
 
 def imported_libraries(binary: Path) -> list[str]:
-    """The shared libraries a binary loads: ELF DT_NEEDED, PE import and delay-import
-    DLL names, Mach-O LC_LOAD_DYLIB (and kin) install names, in file order, no duplicates."""
-    data = binary.read_bytes()
-    kind = _kind(data)
-    if kind == "elf":
-        names = _elf_needed(data)
-    elif kind == "pe":
-        names = _pe_imports(data)
+    """The shared libraries a binary loads (read with LIEF): ELF DT_NEEDED, PE import and
+    delay-import DLL names, Mach-O LC_LOAD_DYLIB (and kin) install names, in file order,
+    no duplicates."""
+    parsed = _parse(binary)
+    if isinstance(parsed, lief.ELF.Binary):
+        names = list(parsed.libraries)
+    elif isinstance(parsed, lief.PE.Binary):
+        names = [entry.name for entry in parsed.imports]
+        names += [entry.name for entry in parsed.delay_imports]
     else:
-        names = [name for image in _macho_images(data) for name in _thin_slice(image).libraries]
+        names = [name for image in parsed for name in _slice(image).libraries]
     return list(dict.fromkeys(names))
 
 
@@ -616,4 +438,3 @@ def non_system_imports(dll: Path) -> list[str]:
     return [name for name in imported_libraries(dll)
             if name.lower() not in WINDOWS_SYSTEM_DLLS
             and not name.lower().startswith(("api-ms-win-", "ext-ms-win-"))]
-
