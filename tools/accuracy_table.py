@@ -1,4 +1,7 @@
-"""Accuracy of the compensation methods against the full NG drift model.
+"""Print accuracy tables of the numpy methods vs the full model (slow); rerun when a method changes.
+
+It writes no file and takes minutes (``--quick``, one fifteenth of the grid, about 35 s);
+docs/accuracy.md, the same grid run on the FMUs, comes from ``ngfmu accuracy``.
 
 For every case the full vector model dk/dtau = m(k, tau) (model.md section 2) is
 integrated with DOP853 (rtol 1e-12, atol 1e-14) and compared with the predicted axis of

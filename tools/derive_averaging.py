@@ -1,8 +1,10 @@
-"""Sympy derivation of the averaging (Krylov-Bogolyubov) compensator of the NG drift model.
+"""Sympy derivation of the C in second_order_terms.h/.c; after editing it run gen_second_order_c.py.
 
-Run ``python tools/derive_averaging.py`` to print the results; import it for the
-expressions (the tests in ``tests/test_averaging.py`` do) or for the C99 code
-(:func:`emit_c_second_order`).
+The averaging (Krylov-Bogolyubov) compensator of the NG drift model. Run
+``python tools/derive_averaging.py`` to print the results; import it for the expressions
+(the tests in ``tests/test_averaging.py`` do) or for the C99 code
+(:func:`emit_c_second_order`, which tools/gen_second_order_c.py wraps into
+fmu_src/core/second_order_terms.h/.c).
 
 Scalar (chart) form, model.md (2.2)-(2.3)
 ------------------------------------------

@@ -1,4 +1,4 @@
-"""Generate ``fmu_src/core/dop853_tableau.h`` from SciPy's DOP853 coefficients.
+"""Write fmu_src/core/dop853_tableau.h from SciPy's DOP853; rerun if the tableau or format changes.
 
 The Butcher tableau, the 5th/3rd-order error-estimator weights and the
 dense-output coefficients of Hairer's DOP853 are read from

@@ -1,4 +1,4 @@
-"""Generate ``fmu_src/core/second_order_terms.h`` and ``second_order_terms.c``.
+"""Write fmu_src/core/second_order_terms.h/.c from derive_averaging.py; rerun when either changes.
 
 The C99 code of method 3 of the compensator (the pole-regular second-order averaging:
 Omega, W, the averaged rate and the periodic terms U1, U2, see second-order.md) is

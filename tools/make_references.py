@@ -1,6 +1,7 @@
-"""Generate the regression references of both FMUs in the FMI cross-check layout.
+"""Write tests/references/ from the FMUs in dist/; rerun when an FMU's output changes on purpose.
 
-Writes, for each model, into ``tests/references/<Model>/``:
+It runs the FMUs that ``ngfmu build`` left in dist/ (about 2 s). The references are in the
+FMI cross-check layout; for each model it writes into ``tests/references/<Model>/``:
 
 * ``<Model>_ref.csv``: time and every output (``%.17g``), as produced by
   ``fmpy.simulate_fmu`` with the settings of ``<Model>_ref.opt``;
