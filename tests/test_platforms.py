@@ -150,9 +150,10 @@ def test_imports_and_delay_imports_of_another_dll_are_non_system(tmp_path):
     """A DLL that links helper.dll, once directly (MinGW's ld) and once delay-loaded
     (lld-link: GNU ld leaves the delay import directory empty): both name it."""
     dlltool = shutil.which("llvm-dlltool") or shutil.which("llvm-dlltool-14")
+    clang = shutil.which("clang") or shutil.which("clang-14")
     if platforms.available_targets()["win64"] or platforms._zig_toolchain() is None \
-            or dlltool is None or shutil.which("clang-14") is None:
-        pytest.skip("needs MinGW-w64, zig (pip install ziglang), clang-14 and llvm-dlltool "
+            or dlltool is None or clang is None:
+        pytest.skip("needs MinGW-w64, zig (pip install ziglang), clang and llvm-dlltool "
                     "(apt-get install clang llvm)")
     source = tmp_path / "probe.c"
     source.write_text("int helper_value(void);\n"
@@ -166,7 +167,7 @@ def test_imports_and_delay_imports_of_another_dll_are_non_system(tmp_path):
                     str(_helper_import_library(tmp_path, [dlltool], "libhelper.a"))],
                    check=True, capture_output=True)
     obj = tmp_path / "probe.obj"
-    subprocess.run(["clang-14", "--target=x86_64-pc-windows-msvc", "-c", str(source),
+    subprocess.run([clang, "--target=x86_64-pc-windows-msvc", "-c", str(source),
                     "-o", str(obj)], check=True, capture_output=True)
     delayed = tmp_path / "delayed.dll"
     subprocess.run([*platforms._zig_toolchain(), "lld-link", "/dll", "/noentry",
