@@ -51,9 +51,14 @@ def test_outputs_and_initial_unknowns_as_the_standard_defines(fmu):
     variables = description.modelVariables
     outputs = [v for v in variables if v.causality == "output"]
     assert [u.variable for u in description.outputs] == outputs
-    # CS: InitialUnknowns are the outputs with initial calculated/approx (no states here)
-    calculated = [v for v in outputs if v.initial in ("calculated", "approx")]
+    # InitialUnknowns: the outputs with initial calculated/approx and the derivatives, in
+    # index order (the states are outputs here)
+    derivatives = [v for v in variables if v.derivative is not None]
+    calculated = [v for v in variables
+                  if (v in outputs and v.initial in ("calculated", "approx")) or v in derivatives]
     assert [u.variable for u in description.initialUnknowns] == calculated
+    assert [u.variable for u in description.derivatives] == derivatives
+    assert all(d.derivative.causality == "output" for d in derivatives)
     root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
     indices = [int(u.get("index")) for u in root.iter("Unknown")]
     assert all(1 <= i <= len(variables) for i in indices)

@@ -105,7 +105,7 @@ def _table(text: str) -> tuple[list[str], np.ndarray]:
 # ---- the function list --------------------------------------------------------------
 
 
-def test_function_list_is_the_cs_part_of_fmi2_functions_h():
+def test_function_lists_are_fmi2_functions_h():
     header = (fmi_headers_dir() / "fmi2Functions.h").read_text()
     declared = set(re.findall(r"FMI2_Export\s+fmi2\w+TYPE\s+(fmi2\w+);", header))
     assert len(platforms.FMI2_CS_FUNCTIONS) == len(set(platforms.FMI2_CS_FUNCTIONS)) == 34
@@ -116,18 +116,27 @@ def test_function_list_is_the_cs_part_of_fmi2_functions_h():
         "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
         "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
         "fmi2GetNominalsOfContinuousStates"}
+    assert set(platforms.FMI2_ME_ONLY_FUNCTIONS) == model_exchange
+    assert len(platforms.FMI2_FUNCTIONS) == len(set(platforms.FMI2_FUNCTIONS)) == 44
 
 
-def test_linux64_exports_exactly_the_fmi2_cs_functions(linux64_so):
-    assert platforms.exported_symbols(linux64_so) == set(platforms.FMI2_CS_FUNCTIONS)
+def test_fmi3_function_list_is_fmi3_functions_h():
+    header = (fmi_headers_dir() / "fmi3Functions.h").read_text()
+    declared = set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", header))
+    assert len(declared) > 70
+    assert set(platforms.FMI3_FUNCTIONS) == declared
+
+
+def test_linux64_exports_exactly_the_fmi2_functions(linux64_so):
+    assert platforms.exported_symbols(linux64_so) == set(platforms.FMI2_FUNCTIONS)
 
 
 # ---- win64 --------------------------------------------------------------------------
 
 
-def test_win64_dll_exports_exactly_the_fmi2_cs_functions(win64_dll):
+def test_win64_dll_exports_exactly_the_fmi2_functions(win64_dll):
     assert win64_dll.read_bytes()[:2] == b"MZ"
-    assert platforms.exported_symbols(win64_dll) == set(platforms.FMI2_CS_FUNCTIONS)
+    assert platforms.exported_symbols(win64_dll) == set(platforms.FMI2_FUNCTIONS)
 
 
 def test_win64_dll_imports_only_windows_system_dlls(win64_dll):
@@ -252,8 +261,8 @@ def test_darwin64_dylib_minimum_macos_versions(darwin64_dylib):
     assert platforms.MACOS_MIN_VERSIONS == {"x86_64": "10.13", "arm64": "11.0"}
 
 
-def test_darwin64_dylib_exports_only_the_fmi2_cs_functions(darwin64_dylib):
-    wanted = set(platforms.FMI2_CS_FUNCTIONS)
+def test_darwin64_dylib_exports_only_the_fmi2_functions(darwin64_dylib):
+    wanted = set(platforms.FMI2_FUNCTIONS)
     for piece in platforms.macho_slices(darwin64_dylib):
         assert piece.exports >= wanted, (piece.arch, sorted(wanted - piece.exports))
         assert piece.exports <= wanted | platforms.MACHO_LINKER_SYMBOLS, (

@@ -13,7 +13,7 @@
 #include "fmi2Functions.h"
 #include "fmu_model.h"
 
-/* ---- calling-sequence state machine (FMI 2.0.4, section 4.2.4) ---------------- */
+/* ---- calling-sequence state machine (FMI 2.0.4, sections 4.2.4 and 3.2.3) ------- */
 
 typedef enum {
     MODE_INSTANTIATED = 1 << 0,
@@ -24,32 +24,39 @@ typedef enum {
     MODE_STEP_CANCELED = 1 << 5,
     MODE_TERMINATED = 1 << 6,
     MODE_ERROR = 1 << 7,
-    MODE_FATAL = 1 << 8
+    MODE_FATAL = 1 << 8,
+    MODE_EVENT = 1 << 9,          /* Model Exchange */
+    MODE_CONTINUOUS_TIME = 1 << 10 /* Model Exchange */
 } Mode;
 
+/* Not modes: a function of one interface type only (fmi2_model_exchange.h) */
+#define CS_ONLY (1 << 16)
+#define ME_ONLY (1 << 17)
+
+#define ME_MODES (MODE_EVENT | MODE_CONTINUOUS_TIME)
 #define ALIVE (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_STEP_FAILED | \
-               MODE_STEP_CANCELED | MODE_TERMINATED | MODE_ERROR)
+               MODE_STEP_CANCELED | MODE_TERMINATED | MODE_ERROR | ME_MODES)
 #define READABLE (MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_STEP_FAILED | \
-                  MODE_STEP_CANCELED | MODE_TERMINATED | MODE_ERROR)
+                  MODE_STEP_CANCELED | MODE_TERMINATED | MODE_ERROR | ME_MODES)
 
 #define ALLOWED_SetDebugLogging (ALIVE | MODE_STEP_IN_PROGRESS)
 #define ALLOWED_FreeInstance ALIVE
 #define ALLOWED_SetupExperiment MODE_INSTANTIATED
 #define ALLOWED_EnterInitializationMode MODE_INSTANTIATED
 #define ALLOWED_ExitInitializationMode MODE_INITIALIZATION
-#define ALLOWED_Terminate (MODE_STEP_COMPLETE | MODE_STEP_FAILED)
+#define ALLOWED_Terminate (MODE_STEP_COMPLETE | MODE_STEP_FAILED | ME_MODES)
 #define ALLOWED_Reset ALIVE
 #define ALLOWED_Get READABLE
-#define ALLOWED_SetReal (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
-#define ALLOWED_SetOther (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
+#define ALLOWED_SetReal (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE | ME_MODES)
+#define ALLOWED_SetOther (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_EVENT)
 #define ALLOWED_FMUstate ALIVE
 #define ALLOWED_GetDirectionalDerivative READABLE
-#define ALLOWED_SetRealInputDerivatives (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
-#define ALLOWED_GetRealOutputDerivatives (MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_STEP_CANCELED | \
+#define ALLOWED_SetRealInputDerivatives (CS_ONLY | MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)
+#define ALLOWED_GetRealOutputDerivatives (CS_ONLY | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_STEP_CANCELED | \
                                           MODE_TERMINATED | MODE_ERROR)
-#define ALLOWED_DoStep MODE_STEP_COMPLETE
-#define ALLOWED_CancelStep MODE_STEP_IN_PROGRESS
-#define ALLOWED_Status (MODE_STEP_COMPLETE | MODE_STEP_IN_PROGRESS | MODE_STEP_FAILED | MODE_TERMINATED)
+#define ALLOWED_DoStep (CS_ONLY | MODE_STEP_COMPLETE)
+#define ALLOWED_CancelStep (CS_ONLY | MODE_STEP_IN_PROGRESS)
+#define ALLOWED_Status (CS_ONLY | MODE_STEP_COMPLETE | MODE_STEP_IN_PROGRESS | MODE_STEP_FAILED | MODE_TERMINATED)
 
 /* ---- logging ------------------------------------------------------------------ */
 
@@ -81,6 +88,8 @@ typedef struct {
     double time, start_time, stop_time, tolerance;
     int stop_time_defined, tolerance_defined;
     int initial_outputs_stale; /* parameters changed since the outputs were computed */
+    int model_exchange;        /* instantiated as fmi2ModelExchange */
+    int values_stale;          /* time or states changed since outputs and derivatives were computed */
     ModelValues values;
     ModelState model;
 } Snapshot;
@@ -142,6 +151,8 @@ static const char *mode_name(Mode mode) {
     case MODE_TERMINATED: return "Terminated";
     case MODE_ERROR: return "Error";
     case MODE_FATAL: return "Fatal";
+    case MODE_EVENT: return "Event Mode";
+    case MODE_CONTINUOUS_TIME: return "Continuous-Time Mode";
     }
     return "unknown";
 }
@@ -149,6 +160,12 @@ static const char *mode_name(Mode mode) {
 /* Returns nonzero when the call is legal now; otherwise logs and enters the error state. */
 static int allowed(Instance *inst, const char *function, int modes) {
     if (!inst) return 0;
+    if ((modes & (CS_ONLY | ME_ONLY)) && inst->s.mode != MODE_FATAL &&
+        !(modes & (inst->s.model_exchange ? ME_ONLY : CS_ONLY))) {
+        fail(inst, function, "a %s function, but the instance is %s", (modes & CS_ONLY) ? "Co-Simulation" :
+             "Model Exchange", inst->s.model_exchange ? "Model Exchange" : "Co-Simulation");
+        return 0;
+    }
     if (inst->s.mode & modes) {
         log_message(inst, LOG_CALLS, fmi2OK, "%s", function);
         return 1;
@@ -161,6 +178,14 @@ static int allowed(Instance *inst, const char *function, int modes) {
 #define ENTER(function, modes)                                                     \
     Instance *inst = (Instance *)c;                                                \
     if (!allowed(inst, "fmi2" #function, (modes))) return fmi2Error
+
+/* Model Exchange, in fmi2_model_exchange.h at the end of this file. */
+static fmi2Status me_exit_initialization_mode(Instance *inst);
+static fmi2Status me_directional_derivative(Instance *inst, const fmi2ValueReference vUnknown_ref[],
+                                            size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                            const fmi2Real dvKnown[], fmi2Real dvUnknown[]);
+static fmi2Status refresh_values(Instance *inst, const fmi2ValueReference vr[], size_t nvr);
+static fmi2Status refresh_initial_outputs(Instance *inst);
 
 static void model_log(const ModelEnv *env, ModelLogLevel level, const char *message) {
     const Instance *inst = (const Instance *)env->instance;
@@ -241,10 +266,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_message(&probe, LOG_ERROR, fmi2Error, "fmi2Instantiate: instanceName is missing or empty");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        log_message(&probe, LOG_ERROR, fmi2Error,
-                    "fmi2Instantiate: %s supports Co-Simulation only (fmuType = %d)", MODEL_IDENTIFIER_STRING,
-                    (int)fmuType);
+    if (fmuType != fmi2CoSimulation && !(fmuType == fmi2ModelExchange && MODEL_N_STATES > 0)) {
+        log_message(&probe, LOG_ERROR, fmi2Error, "fmi2Instantiate: %s supports %s (fmuType = %d)",
+                    MODEL_IDENTIFIER_STRING,
+                    MODEL_N_STATES > 0 ? "Co-Simulation and Model Exchange" : "Co-Simulation only", (int)fmuType);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
@@ -269,6 +294,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->model_env.log = model_log;
     inst->model_env.instance = inst;
     set_start_values(&inst->s);
+    inst->s.model_exchange = fmuType == fmi2ModelExchange;
     log_message(inst, LOG_CALLS, fmi2OK, "fmi2Instantiate: %s (GUID %s)", MODEL_IDENTIFIER_STRING, MODEL_GUID);
     return inst;
 }
@@ -308,10 +334,12 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     ENTER(ExitInitializationMode, ALLOWED_ExitInitializationMode);
+    if (inst->s.model_exchange) return me_exit_initialization_mode(inst);
     ModelStatus status = model_initialize(&inst->s.model, &inst->s.values, inst->s.start_time,
                                           inst->s.tolerance_defined, inst->s.tolerance, &inst->model_env);
     if (status == MODEL_ERROR) return from_model(inst, status);
     inst->s.initial_outputs_stale = 0;
+    inst->s.values_stale = MODEL_N_STATES > 0; /* derivatives: computed when read */
     inst->s.mode = MODE_STEP_COMPLETE;
     return from_model(inst, status);
 }
@@ -324,7 +352,9 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     ENTER(Reset, ALLOWED_Reset);
+    const int model_exchange = inst->s.model_exchange;
     set_start_values(&inst->s);
+    inst->s.model_exchange = model_exchange;
     return fmi2OK;
 }
 
@@ -366,7 +396,7 @@ static fmi2Status refresh_initial_outputs(Instance *inst) {
 
 #define GET_VALUES(function, vtype, array, convert)                                   \
     if (!arrays_present(inst, function, nvr, vr, value)) return fmi2Error;           \
-    if (nvr > 0 && refresh_initial_outputs(inst) == fmi2Error) return fmi2Error;    \
+    if (nvr > 0 && refresh_values(inst, vr, nvr) == fmi2Error) return fmi2Error;    \
     for (size_t i = 0; i < nvr; i++) {                                               \
         const VariableInfo *v = lookup(inst, function, vr[i], vtype);                \
         if (!v) return fmi2Error;                                                    \
@@ -410,7 +440,7 @@ static int settable_now(const VariableInfo *v, Mode mode) {
     return v->variability == VARIABILITY_TUNABLE;
 }
 
-static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output", "independent"};
+static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output", "independent", "local"};
 
 static int check_settable(Instance *inst, const char *function, const VariableInfo *v) {
     if (settable_now(v, inst->s.mode)) return 1;
@@ -477,6 +507,7 @@ static int check_value(Instance *inst, const char *function, const VariableInfo 
     for (size_t i = 0; i < nvr; i++)                                                \
         inst->s.values.array[model_variables[vr[i]].slot] = convert(value[i]);     \
     if (nvr > 0) inst->s.initial_outputs_stale = 1;                                 \
+    if (nvr > 0 && (inst->s.mode & ME_MODES)) inst->s.values_stale = 1;             \
     if (nvr > 0 && inst->s.mode == MODE_STEP_COMPLETE)                              \
         return from_model(inst, model_update_outputs(&inst->s.model, &inst->s.values, &inst->model_env)); \
     return fmi2OK
@@ -512,8 +543,11 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 static int valid_snapshot(const Snapshot *s) {
     const unsigned mode = (unsigned)s->mode;
     const int one_alive_mode = (mode & ALIVE) == mode && mode != 0 && (mode & (mode - 1)) == 0;
+    const unsigned cs_modes = MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_STEP_CANCELED;
+    const int interface_mode = (s->model_exchange == 0 && !(mode & ME_MODES)) ||
+                               (s->model_exchange == 1 && MODEL_N_STATES > 0 && !(mode & cs_modes));
     return s->magic == SNAPSHOT_MAGIC && s->size == sizeof *s && memchr(s->guid, '\0', sizeof s->guid) &&
-           strcmp(s->guid, MODEL_GUID) == 0 && one_alive_mode;
+           strcmp(s->guid, MODEL_GUID) == 0 && one_alive_mode && interface_mode;
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -533,6 +567,10 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     if (!FMUstate) return fail(inst, "fmi2SetFMUstate", "FMUstate is NULL");
     if (!valid_snapshot((const Snapshot *)FMUstate))
         return fail(inst, "fmi2SetFMUstate", "FMUstate is not a state of %s", MODEL_IDENTIFIER_STRING);
+    if (((const Snapshot *)FMUstate)->model_exchange != inst->s.model_exchange)
+        return fail(inst, "fmi2SetFMUstate", "FMUstate is a state of a %s instance, this one is %s",
+                    inst->s.model_exchange ? "Co-Simulation" : "Model Exchange",
+                    inst->s.model_exchange ? "Model Exchange" : "Co-Simulation");
     memcpy(&inst->s, FMUstate, sizeof inst->s);
     return fmi2OK;
 }
@@ -611,9 +649,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
     ENTER(GetDirectionalDerivative, ALLOWED_GetDirectionalDerivative);
-    return fail(inst, "fmi2GetDirectionalDerivative", "not provided (providesDirectionalDerivative = false)");
+    if (inst->s.model_exchange)
+        return me_directional_derivative(inst, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
+    return fail(inst, "fmi2GetDirectionalDerivative", "not provided in Co-Simulation "
+                "(providesDirectionalDerivative = false)");
 }
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -656,6 +696,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     ModelStatus status = model_do_step(&inst->s.model, &inst->s.values, t_end, &inst->model_env);
     if (status == MODEL_ERROR) return from_model(inst, status);
     inst->s.time = t_end;
+    inst->s.values_stale = MODEL_N_STATES > 0;
     return from_model(inst, status);
 }
 
@@ -703,3 +744,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     (void)value;
     return no_status(inst, "fmi2GetStringStatus", (int)s);
 }
+
+/* ---- Model Exchange ----------------------------------------------------------- */
+
+#include "fmi2_model_exchange.h"

@@ -11,7 +11,8 @@
 #include <stddef.h>
 
 typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN } VariableType;
-typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_INDEPENDENT } Causality;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_INDEPENDENT,
+               CAUSALITY_LOCAL } Causality;
 typedef enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE,
                VARIABILITY_CONTINUOUS } Variability;
 
@@ -63,5 +64,31 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end,
 
 /* Refreshes outputs that depend on inputs set after the last step (direct feedthrough). */
 ModelStatus model_update_outputs(ModelState *state, ModelValues *values, const ModelEnv *env);
+
+#if MODEL_N_STATES > 0
+/* ---- Model Exchange (models with continuous states) -------------------------------
+ * The states are the Real variables MODEL_STATE_VRS and live in values, as their
+ * derivatives MODEL_DERIVATIVE_VRS do; time is in seconds, start_time that of the
+ * experiment. These functions never integrate: the importer's solver does. */
+
+/* The states and outputs at the start time from the parameters; ends Initialization Mode. */
+ModelStatus model_me_initialize(ModelState *state, ModelValues *values, const ModelEnv *env);
+
+/* The derivatives at time from the states and parameters in values. Also called in
+ * Co-Simulation and Initialization Mode, where the states are the outputs. */
+void model_derivatives(ModelValues *values, double time, double start_time);
+
+/* The outputs that are not states, from the states in values. */
+void model_me_outputs(const ModelState *state, ModelValues *values);
+
+/* An integrator step was completed at the states in values (the outputs are current). */
+void model_me_completed_step(ModelState *state, const ModelValues *values);
+
+/* The directional derivative of the Real variable unknown_vr (a derivative or an
+ * output) with respect to the states in the direction seed[MODEL_N_STATES], at time.
+ * Returns 0 and sets *result, or -1 when unknown_vr has none. */
+int model_directional_derivative(const ModelValues *values, double time, double start_time,
+                                 int unknown_vr, const double seed[], double *result);
+#endif
 
 #endif

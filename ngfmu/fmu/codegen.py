@@ -29,8 +29,10 @@ def _number(value: float | int | bool) -> str:
     return repr(float(value))
 
 
-def _type_element(var: Variable) -> ET.Element:
+def _type_element(var: Variable, index_of: dict[str, int]) -> ET.Element:
     element = ET.Element(var.type)
+    if var.derivative_of is not None:
+        element.set("derivative", str(index_of[var.derivative_of]))
     if var.declared_type is not None:
         element.set("declaredType", var.declared_type.name)
     if var.unit:
@@ -52,16 +54,34 @@ def model_description(spec: ModelSpec, source_files: list[str]) -> str:
     ``source_files`` are the C files in the FMU's ``sources/`` folder that form the
     binary (listed in ``SourceFiles`` so that importers can rebuild it).
     """
+    description = spec.description
+    if spec.model_exchange is not None:
+        description += ". " + spec.model_exchange
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": spec.identifier,
         "guid": spec.guid,
-        "description": spec.description,
+        "description": description,
         "version": spec.version,
         "generationTool": f"ngfmu {__version__}",
         "variableNamingConvention": "flat",
         "numberOfEventIndicators": "0",
     })
+    if spec.has_model_exchange:
+        me = ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": spec.identifier,
+            "needsExecutionTool": "false",
+            # the step's end carries the unwrapped azimuth sigma to the next step
+            "completedIntegratorStepNotNeeded": "false",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "true",
+            "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true",
+            "providesDirectionalDerivative": "true",
+        })
+        files = ET.SubElement(me, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", {"name": name})
     cosim = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": spec.identifier,
         "needsExecutionTool": "false",
@@ -107,6 +127,7 @@ def model_description(spec: ModelSpec, source_files: list[str]) -> str:
         "stepSize": _number(spec.default_step_size),
     })
 
+    index_of = {var.name: i for i, var in enumerate(spec.variables, start=1)}
     variables = ET.SubElement(root, "ModelVariables")
     for vr, var in enumerate(spec.variables):
         attributes = {
@@ -119,10 +140,9 @@ def model_description(spec: ModelSpec, source_files: list[str]) -> str:
         if var.initial is not None:
             attributes["initial"] = var.initial
         scalar = ET.SubElement(variables, "ScalarVariable", attributes)
-        scalar.append(_type_element(var))
+        scalar.append(_type_element(var, index_of))
 
     structure = ET.SubElement(root, "ModelStructure")
-    index_of = {var.name: i for i, var in enumerate(spec.variables, start=1)}
     outputs = [var for var in spec.variables if var.causality == "output"]
     if outputs:
         element = ET.SubElement(structure, "Outputs")
@@ -131,9 +151,18 @@ def model_description(spec: ModelSpec, source_files: list[str]) -> str:
             if var.depends_on is not None:
                 attributes["dependencies"] = " ".join(str(index_of[n]) for n in var.depends_on)
             ET.SubElement(element, "Unknown", attributes)
+    if spec.derivatives:
+        element = ET.SubElement(structure, "Derivatives")
+        states = " ".join(str(index_of[var.name]) for var in spec.states)
+        for var in spec.derivatives:
+            ET.SubElement(element, "Unknown", {"index": str(index_of[var.name]),
+                                               "dependencies": states})
+    # outputs, states and derivatives computed in Initialization Mode, in index order
+    initial = sorted({index_of[var.name] for var in (*outputs, *spec.derivatives)})
+    if initial:
         element = ET.SubElement(structure, "InitialUnknowns")
-        for var in outputs:
-            ET.SubElement(element, "Unknown", {"index": str(index_of[var.name])})
+        for index in initial:
+            ET.SubElement(element, "Unknown", {"index": str(index)})
 
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
@@ -147,6 +176,11 @@ _SLOT_PREFIX = {"Real": "R", "Integer": "I", "Boolean": "B"}
 
 def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_name(name: str) -> str:
+    """A variable name as a C identifier: der(k_x) is der_k_x."""
+    return name.replace("(", "_").replace(")", "")
 
 
 def _slots(spec: ModelSpec) -> list[int]:
@@ -177,12 +211,18 @@ def c_header(spec: ModelSpec) -> str:
         f"#define MODEL_N_REAL {counts['Real']}",
         f"#define MODEL_N_INTEGER {counts['Integer']}",
         f"#define MODEL_N_BOOLEAN {counts['Boolean']}",
+        f"#define MODEL_N_STATES {len(spec.states) if spec.has_model_exchange else 0}",
+        "/* value references of the continuous states and of their derivatives */",
+        "#define MODEL_STATE_VRS {" + (", ".join(
+            f"VR_{_c_name(v.name)}" for v in spec.states) or "0") + "}",
+        "#define MODEL_DERIVATIVE_VRS {" + (", ".join(
+            f"VR_{_c_name(v.name)}" for v in spec.derivatives) or "0") + "}",
         "",
         "/* value references */",
     ]
-    lines += [f"#define VR_{var.name} {vr}" for vr, var in enumerate(spec.variables)]
+    lines += [f"#define VR_{_c_name(var.name)} {vr}" for vr, var in enumerate(spec.variables)]
     lines += ["", "/* positions in ModelValues.real / .integer / .boolean */"]
-    lines += [f"#define {_SLOT_PREFIX[_STORAGE[var.type]]}_{var.name} {slot}"
+    lines += [f"#define {_SLOT_PREFIX[_STORAGE[var.type]]}_{_c_name(var.name)} {slot}"
               for var, slot in zip(spec.variables, _slots(spec), strict=True)]
     for enumeration in spec.enumerations:
         lines += ["", f"/* {enumeration.name} */"]

@@ -54,6 +54,47 @@ FMI2_CS_ONLY_FUNCTIONS: tuple[str, ...] = (
 FMI2_CS_FUNCTIONS: tuple[str, ...] = FMI2_COMMON_FUNCTIONS + FMI2_CS_ONLY_FUNCTIONS
 """All 34 functions a Co-Simulation FMU must export."""
 
+FMI2_ME_ONLY_FUNCTIONS: tuple[str, ...] = (
+    "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
+    "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
+    "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
+    "fmi2GetNominalsOfContinuousStates",
+)
+"""The 10 functions of the Model Exchange interface (FMI 2.0.4, section 3.2)."""
+
+FMI2_FUNCTIONS: tuple[str, ...] = FMI2_CS_FUNCTIONS + FMI2_ME_ONLY_FUNCTIONS
+"""All 44 functions the binaries export: one binary serves Co-Simulation and Model
+Exchange (a Co-Simulation-only model refuses fmi2ModelExchange at fmi2Instantiate)."""
+
+FMI3_FUNCTIONS: tuple[str, ...] = (
+    "fmi3GetVersion", "fmi3SetDebugLogging",
+    "fmi3InstantiateModelExchange", "fmi3InstantiateCoSimulation",
+    "fmi3InstantiateScheduledExecution", "fmi3FreeInstance",
+    "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3EnterEventMode",
+    "fmi3Terminate", "fmi3Reset",
+    "fmi3GetFloat32", "fmi3GetFloat64", "fmi3GetInt8", "fmi3GetUInt8", "fmi3GetInt16",
+    "fmi3GetUInt16", "fmi3GetInt32", "fmi3GetUInt32", "fmi3GetInt64", "fmi3GetUInt64",
+    "fmi3GetBoolean", "fmi3GetString", "fmi3GetBinary", "fmi3GetClock",
+    "fmi3SetFloat32", "fmi3SetFloat64", "fmi3SetInt8", "fmi3SetUInt8", "fmi3SetInt16",
+    "fmi3SetUInt16", "fmi3SetInt32", "fmi3SetUInt32", "fmi3SetInt64", "fmi3SetUInt64",
+    "fmi3SetBoolean", "fmi3SetString", "fmi3SetBinary", "fmi3SetClock",
+    "fmi3GetNumberOfVariableDependencies", "fmi3GetVariableDependencies",
+    "fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState",
+    "fmi3SerializedFMUStateSize", "fmi3SerializeFMUState", "fmi3DeserializeFMUState",
+    "fmi3GetDirectionalDerivative", "fmi3GetAdjointDerivative",
+    "fmi3EnterConfigurationMode", "fmi3ExitConfigurationMode",
+    "fmi3GetIntervalDecimal", "fmi3GetIntervalFraction", "fmi3GetShiftDecimal",
+    "fmi3GetShiftFraction", "fmi3SetIntervalDecimal", "fmi3SetIntervalFraction",
+    "fmi3SetShiftDecimal", "fmi3SetShiftFraction", "fmi3EvaluateDiscreteStates",
+    "fmi3UpdateDiscreteStates",
+    "fmi3EnterContinuousTimeMode", "fmi3CompletedIntegratorStep", "fmi3SetTime",
+    "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives", "fmi3GetEventIndicators",
+    "fmi3GetContinuousStates", "fmi3GetNominalsOfContinuousStates",
+    "fmi3GetNumberOfEventIndicators", "fmi3GetNumberOfContinuousStates",
+    "fmi3EnterStepMode", "fmi3GetOutputDerivatives", "fmi3DoStep", "fmi3ActivateModelPartition",
+)
+"""All functions of FMI 3.0 (fmi3Functions.h), which every FMI 3.0 binary exports."""
+
 MINGW_CC = "x86_64-w64-mingw32-gcc"
 
 WIN64_FLAGS: tuple[str, ...] = (
@@ -247,7 +288,7 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
     """Compile the staged ``c_files`` of ``sources_dir`` into ``output`` for ``target``.
 
     ``target`` is a :class:`Target` or its platform name. The result is checked: all
-    :data:`FMI2_CS_FUNCTIONS` exported and no other name (but the
+    :data:`FMI2_FUNCTIONS` exported and no other name (but the
     :data:`MACHO_LINKER_SYMBOLS` of a dylib), only system libraries imported
     (and for darwin64 both slices with their minimum macOS). Raises
     :class:`ngfmu.fmu.build.BuildError` when the toolchain is missing or a check fails.
@@ -262,7 +303,7 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
     output.parent.mkdir(parents=True, exist_ok=True)
     target.builder(compiler, sources_dir, c_files, output)
     exported = exported_symbols(output)
-    missing = sorted(set(FMI2_CS_FUNCTIONS) - exported)
+    missing = sorted(set(FMI2_FUNCTIONS) - exported)
     tolerated = MACHO_LINKER_SYMBOLS if target.suffix == ".dylib" else frozenset()
     extra = sorted(name for name in exported - tolerated if not name.startswith("fmi2"))
     if missing or extra:

@@ -17,7 +17,7 @@ from typing import Literal
 from ngfmu.units import DAY, EARTH_RATE, RAD_TO_ARCSEC, RAD_TO_DEG
 
 VariableType = Literal["Real", "Integer", "Boolean", "Enumeration"]
-Causality = Literal["parameter", "input", "output", "independent"]
+Causality = Literal["parameter", "input", "output", "local", "independent"]
 Variability = Literal["constant", "fixed", "tunable", "discrete", "continuous"]
 
 
@@ -37,6 +37,7 @@ UNITS: tuple[Unit, ...] = (
     Unit("rad", {"rad": 1}, {"deg": RAD_TO_DEG, "arcsec": RAD_TO_ARCSEC}),
     Unit("rad/s", {"rad": 1, "s": -1}, {"deg/h": 3600.0 * RAD_TO_DEG}),
     Unit("s", {"s": 1}, {"h": 1.0 / 3600.0, "d": 1.0 / DAY}),
+    Unit("1/s", {"s": -1}),
 )
 
 
@@ -79,12 +80,15 @@ class Variable:
     positive: bool = False
     declared_type: EnumerationType | None = None
     depends_on: tuple[str, ...] | None = None
-    """For outputs: the inputs it depends on directly (None: not stated, i.e. all)."""
+    """For outputs: the inputs and continuous states it depends on directly (None: not
+    stated, i.e. all)."""
+    derivative_of: str | None = None
+    """For a state derivative (causality local): the name of its continuous state."""
 
     @property
     def initial(self) -> str | None:
         """The FMI ``initial`` attribute implied by causality."""
-        if self.causality == "output":
+        if self.causality in ("output", "local"):
             return "calculated"
         if self.causality == "parameter":
             return "exact"
@@ -110,6 +114,9 @@ class ModelSpec:
     default_step_size: float = 600.0
     default_tolerance: float = 1e-12
     version: str = "0.1.0"
+    model_exchange: str | None = None
+    """Why the FMU is Co-Simulation only (None: it has continuous states and also declares
+    Model Exchange); stated in the XML's description."""
 
     def value_reference(self, name: str) -> int:
         """The value reference of the variable called ``name``."""
@@ -121,6 +128,22 @@ class ModelSpec:
     def variable(self, name: str) -> Variable:
         """The variable called ``name``."""
         return self.variables[self.value_reference(name)]
+
+    @property
+    def derivatives(self) -> tuple[Variable, ...]:
+        """The state derivatives in value-reference order."""
+        return tuple(var for var in self.variables if var.derivative_of is not None)
+
+    @property
+    def states(self) -> tuple[Variable, ...]:
+        """The continuous states, in the order of :attr:`derivatives` (the state vector)."""
+        return tuple(self.variable(var.derivative_of) for var in self.derivatives
+                     if var.derivative_of is not None)
+
+    @property
+    def has_model_exchange(self) -> bool:
+        """Whether the FMU declares the Model Exchange interface beside Co-Simulation."""
+        return self.model_exchange is None
 
     @property
     def guid(self) -> str:
@@ -181,24 +204,38 @@ TOLERANCE = Variable(
     "defines none (dimensionless)",
     start=1e-12, minimum=1e-15, maximum=1e-3)
 
+_STATES = ("k_x", "k_y", "k_z")
 AXIS_OUTPUTS = (
-    _output("k_x", "Rotor axis, component along xi1 (inertial frame, unit vector)"),
-    _output("k_y", "Rotor axis, component along xi2 (inertial frame, unit vector)"),
-    _output("k_z", "Rotor axis, component along xi3 = Earth's axis (unit vector)"),
-    _output("mu", "cos(rho) of the rotor axis (dimensionless)"),
-    _output("rho", "Polar distance of the rotor axis from the Earth's axis", "rad", "deg"),
+    _output("k_x", "Rotor axis, component along xi1 (inertial frame, unit vector; "
+            "a continuous state in Model Exchange)", depends_on=("k_x",)),
+    _output("k_y", "Rotor axis, component along xi2 (inertial frame, unit vector; "
+            "a continuous state in Model Exchange)", depends_on=("k_y",)),
+    _output("k_z", "Rotor axis, component along xi3 = Earth's axis (unit vector; "
+            "a continuous state in Model Exchange)", depends_on=("k_z",)),
+    _output("mu", "cos(rho) of the rotor axis (dimensionless)", depends_on=_STATES),
+    _output("rho", "Polar distance of the rotor axis from the Earth's axis", "rad", "deg",
+            depends_on=_STATES),
     _output("sigma", "Azimuth of the rotor axis in the equatorial plane from xi1, "
-            "continuous (unwrapped); held while the axis is at a pole", "rad", "deg"),
+            "continuous (unwrapped); held while the axis is at a pole", "rad", "deg",
+            depends_on=_STATES),
     _output("drift_angle", "Great-circle angle between the rotor axis and its initial "
-            "direction", "rad", "arcsec"),
+            "direction", "rad", "arcsec", depends_on=_STATES),
 )
+
+AXIS_DERIVATIVES = tuple(
+    Variable(f"der({name})", "Real", "local", "continuous",
+             f"Time derivative of {name}: earth_rate * m(k, up(tau)), the pole-regular "
+             "drift field", unit="1/s", derivative_of=name)
+    for name in _STATES)
 
 NGDRIFT = ModelSpec(
     identifier="NGDrift",
     description="Drift of the rotor axis of a non-contact gyroscope fixed to the rotating "
     "Earth under the suspension torque (m11, m12 conservative; m21, m22 non-conservative)",
-    variables=(TIME, *DRIFT_COEFFICIENTS, *SITE_AND_AXIS, TOLERANCE, *AXIS_OUTPUTS),
-    sources=("models/NGDrift/ngdrift.c", "core/drift_propagator.c", "core/drift_field.c",
+    variables=(TIME, *DRIFT_COEFFICIENTS, *SITE_AND_AXIS, TOLERANCE, *AXIS_OUTPUTS,
+               *AXIS_DERIVATIVES),
+    sources=("models/NGDrift/ngdrift.c", "models/NGDrift/ngdrift_me.c",
+             "core/drift_propagator.c", "core/drift_field.c", "core/drift_jacobian.c",
              "core/dop853.c"),
 )
 
@@ -263,6 +300,9 @@ NGCOMPENSATOR = ModelSpec(
              "core/second_approximation.c", "core/second_order_terms.c",
              "core/drift_propagator.c", "core/drift_field.c", "core/dop853.c"),
     enumerations=(COMPENSATION_METHOD,),
+    model_exchange="Co-Simulation only: the closed-form methods (none, first, improved) have "
+    "no continuous states, and the states of second and numerical would change with the "
+    "method parameter, so one fixed state vector cannot describe all methods",
 )
 
 MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT, NGCOMPENSATOR)}

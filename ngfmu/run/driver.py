@@ -21,6 +21,7 @@ import fmpy
 import numpy as np
 from fmpy.fmi1 import calloc, free, printLogMessage
 from fmpy.fmi2 import (
+    FMU2Model,
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -64,10 +65,13 @@ _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
 
 
 class FmuInstance:
-    """One instance of an ngfmu FMU, driven step by step; use as a context manager."""
+    """One instance of an ngfmu FMU, driven step by step; use as a context manager.
+
+    With ``model_exchange`` the instance is fmpy's ``FMU2Model`` (the importer
+    integrates; :meth:`run` is for Co-Simulation only)."""
 
     def __init__(self, fmu: str | Path, *, instance_name: str = "ngfmu",
-                 logging_on: bool = False) -> None:
+                 logging_on: bool = False, model_exchange: bool = False) -> None:
         self.spec = model_spec(fmu)
         self.log: list[LogRecord] = []
         self._key = next(_next_key)
@@ -80,8 +84,9 @@ class FmuInstance:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
-        self.slave = FMU2Slave(guid=self.spec.guid, unzipDirectory=str(self._unzipped),
-                               modelIdentifier=self.spec.identifier, instanceName=instance_name)
+        kind = FMU2Model if model_exchange else FMU2Slave
+        self.slave = kind(guid=self.spec.guid, unzipDirectory=str(self._unzipped),
+                          modelIdentifier=self.spec.identifier, instanceName=instance_name)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self._fresh = True
 

@@ -1,5 +1,6 @@
 /*
- * Coverage-guided fuzzer of the FMI 2.0 Co-Simulation API of one FMU, linked
+ * Coverage-guided fuzzer of the FMI 2.0 API (Co-Simulation and, for the models with
+ * continuous states, Model Exchange) of one FMU, linked
  * directly with its staged sources (no dlopen). Built by tests/fuzz.py and
  * tests/test_fuzz.py with -fsanitize=fuzzer,address,undefined (clang, libFuzzer),
  * or with -DFUZZ_STANDALONE and gcc's ASan/UBSan, where main() below feeds it
@@ -7,9 +8,9 @@
  *
  * The input bytes are a program: a prelude byte (how many instances to create
  * with valid arguments, and which of them to initialize), then per operation an
- * operation byte (one of the 34 fmi2 functions, fmi2Instantiate and
- * fmi2FreeInstance among them, or one of two shortcuts that bring an instance to
- * Step Complete or step it), an instance byte (one of N_SLOTS slots, possibly
+ * operation byte (one of the 44 fmi2 functions, fmi2Instantiate and
+ * fmi2FreeInstance among them, or one of four shortcuts that bring an instance to
+ * Step Complete or Continuous-Time Mode or step it), an instance byte (one of N_SLOTS slots, possibly
  * empty, i.e. a NULL component), then argument bytes that choose among
  * interesting values: valid value references,
  * vr = MODEL_N_VARIABLES and 0xFFFFFFFF, nvr 0/1/many, NULL arrays, NaN, +-Inf,
@@ -37,8 +38,11 @@
  *   - fmi2FreeFMUstate that returns fmi2OK sets *FMUstate to NULL;
  *   - bytes that fmi2SerializeFMUstate wrote deserialize again (fmi2OK);
  *   - after fmi2Reset returns fmi2OK a standard run (fmi2SetupExperiment,
- *     initialization, 10 steps of 60 s, outputs read) succeeds and a second
- *     fmi2Reset returns fmi2OK.
+ *     initialization, 10 steps of 60 s, outputs read; in Model Exchange 10 explicit
+ *     Euler steps through fmi2SetTime, fmi2GetDerivatives, fmi2SetContinuousStates,
+ *     fmi2CompletedIntegratorStep) succeeds and a second fmi2Reset returns fmi2OK;
+ *   - fmi2Instantiate with fmi2ModelExchange returns an instance exactly when the
+ *     model has continuous states.
  * Calls on an instance whose state came from patched or garbage bytes take branches
  * of their own (tainted_call), so that libFuzzer keeps the inputs that get there.
  * All instances, FMU states and buffers are freed at the end of every input, so
@@ -138,6 +142,7 @@ typedef struct {
     double time;     /* current communication point as the harness knows it */
     int time_known;
     int tainted;     /* its state came from patched or garbage bytes */
+    int me;          /* instantiated as fmi2ModelExchange */
 } Slot;
 
 typedef struct {
@@ -454,6 +459,25 @@ static void check_outputs_finite(fmi2Component c, const char *when) {
     }
 }
 
+#define ME_STATES ARRAY_SIZE_OR_ONE(MODEL_N_STATES)
+
+/* One explicit Euler step of an ME instance in Continuous-Time Mode. */
+static fmi2Status euler_step(fmi2Component c, double t, double h) {
+    double x[ME_STATES], dx[ME_STATES];
+    fmi2Boolean enter_event = fmi2True, terminate = fmi2True;
+    fmi2Status status = CALL(fmi2SetTime, c, t);
+    if (status > fmi2Warning) return status;
+    if ((status = CALL(fmi2GetContinuousStates, c, x, MODEL_N_STATES)) > fmi2Warning) return status;
+    if ((status = CALL(fmi2GetDerivatives, c, dx, MODEL_N_STATES)) > fmi2Warning) return status;
+    for (int i = 0; i < MODEL_N_STATES; i++) x[i] += h * dx[i];
+    if ((status = CALL(fmi2SetTime, c, t + h)) > fmi2Warning) return status;
+    if ((status = CALL(fmi2SetContinuousStates, c, x, MODEL_N_STATES)) > fmi2Warning) return status;
+    status = CALL(fmi2CompletedIntegratorStep, c, fmi2True, &enter_event, &terminate);
+    if (status <= fmi2Warning && (enter_event || terminate))
+        violation("fmi2CompletedIntegratorStep asks for an event or the end of a model without events");
+    return status;
+}
+
 /* setup with defaults, initialization, ten steps, outputs, and fmi2Reset again */
 static void standard_run(Slot *s) {
     fmi2Component c = s->c;
@@ -461,8 +485,17 @@ static void standard_run(Slot *s) {
     require(CALL(fmi2SetupExperiment, c, fmi2False, 0.0, 0.0, fmi2False, 0.0), 0, "fmi2SetupExperiment");
     require(CALL(fmi2EnterInitializationMode, c), 0, "fmi2EnterInitializationMode");
     require(CALL(fmi2ExitInitializationMode, c), 1, "fmi2ExitInitializationMode");
+    if (s->me) {
+        fmi2EventInfo info;
+        require(CALL(fmi2NewDiscreteStates, c, &info), 0, "fmi2NewDiscreteStates");
+        if (info.newDiscreteStatesNeeded || info.terminateSimulation || info.nextEventTimeDefined)
+            violation("fmi2NewDiscreteStates reports events of a model without events");
+        require(CALL(fmi2EnterContinuousTimeMode, c), 0, "fmi2EnterContinuousTimeMode");
+    }
     for (int i = 0; i < STANDARD_STEPS; i++)
-        require(CALL(fmi2DoStep, c, i * STANDARD_STEP, STANDARD_STEP, fmi2True), 1, "fmi2DoStep");
+        require(s->me ? euler_step(c, i * STANDARD_STEP, STANDARD_STEP)
+                      : CALL(fmi2DoStep, c, i * STANDARD_STEP, STANDARD_STEP, fmi2True), 1,
+                s->me ? "an Euler step" : "fmi2DoStep");
     check_outputs_finite(c, "standard run after fmi2Reset");
     require(CALL(fmi2Reset, c), 0, "the second fmi2Reset");
     s->time = 0.0;
@@ -480,8 +513,11 @@ enum {
     OP_SERIALIZE_FMU_STATE, OP_DESERIALIZE_FMU_STATE, OP_GET_DIRECTIONAL_DERIVATIVE,
     OP_SET_REAL_INPUT_DERIVATIVES, OP_GET_REAL_OUTPUT_DERIVATIVES, OP_DO_STEP, OP_CANCEL_STEP, OP_GET_STATUS,
     OP_GET_REAL_STATUS, OP_GET_INTEGER_STATUS, OP_GET_BOOLEAN_STATUS, OP_GET_STRING_STATUS,
-    /* shortcuts, so that random inputs reach Step Complete often */
-    OP_START, OP_STEPS,
+    OP_ENTER_EVENT_MODE, OP_NEW_DISCRETE_STATES, OP_ENTER_CONTINUOUS_TIME_MODE, OP_COMPLETED_INTEGRATOR_STEP,
+    OP_SET_TIME, OP_SET_CONTINUOUS_STATES, OP_GET_DERIVATIVES, OP_GET_EVENT_INDICATORS, OP_GET_CONTINUOUS_STATES,
+    OP_GET_NOMINALS,
+    /* shortcuts, so that random inputs reach Step Complete or Continuous-Time Mode often */
+    OP_START, OP_STEPS, OP_ME_START, OP_ME_STEPS,
     N_OPS
 };
 
@@ -493,7 +529,11 @@ static const char *const OP_NAMES[N_OPS] = {
     "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
     "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
     "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-    "fmi2GetBooleanStatus", "fmi2GetStringStatus", "start (setup, initialization)", "steps"};
+    "fmi2GetBooleanStatus", "fmi2GetStringStatus", "fmi2EnterEventMode", "fmi2NewDiscreteStates",
+    "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
+    "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
+    "fmi2GetNominalsOfContinuousStates", "start (setup, initialization)", "steps",
+    "start (setup, initialization, Continuous-Time Mode)", "Euler steps"};
 
 static const char *const CATEGORY_CHOICES[] = {"logStatusError", "logStatusWarning", "logStatusDiscard",
                                                "logModel", "logCalls", "logEvents", "", NULL};
@@ -517,6 +557,7 @@ static void op_free_instance(Slot *s, int slot) {
     s->env.name_known = 0;
     s->time_known = 0;
     s->tainted = 0;
+    s->me = 0;
 }
 
 static void op_instantiate(Reader *r, Slot *s, int slot) {
@@ -540,7 +581,7 @@ static void op_instantiate(Reader *r, Slot *s, int slot) {
     default: snprintf(name, sizeof name, "instance%d", slot); name_arg = name; break;
     }
     switch (pick(r, 10)) {
-    case 0: type = fmi2ModelExchange; valid = 0; break;
+    case 0: case 2: type = fmi2ModelExchange; valid = valid && MODEL_N_STATES > 0; break;
     case 1: type = (fmi2Type)7; valid = 0; break;
     default: break;
     }
@@ -576,9 +617,12 @@ static void op_instantiate(Reader *r, Slot *s, int slot) {
     s->c = fmi2Instantiate(name_arg, type, guid, resources, functions_arg, visible, logging_on);
     tracef("  -> %p\n", s->c);
     if (valid && !s->c) violation("fmi2Instantiate with valid arguments returned NULL");
+    if (s->c && type == fmi2ModelExchange && MODEL_N_STATES == 0)
+        violation("fmi2Instantiate(fmi2ModelExchange) of a model without states returned an instance");
     s->env.name_known = s->c != NULL;
     s->time_known = 0;
     s->tainted = 0;
+    s->me = s->c && type == fmi2ModelExchange;
 }
 
 static void op_setup_experiment(Reader *r, Slot *s) {
@@ -1003,6 +1047,86 @@ static void op_steps(Reader *r, Slot *s) {
     }
 }
 
+/* ---- Model Exchange ----------------------------------------------------------------------- */
+
+static void op_me_array(Reader *r, Slot *s, unsigned op) {
+    static const size_t COUNTS[] = {MODEL_N_STATES, MODEL_N_STATES, 0, 1, MODEL_N_STATES + 1, 1000};
+    const size_t n = COUNTS[pick(r, sizeof COUNTS / sizeof COUNTS[0])];
+    /* never shorter than n claims, but NULL sometimes */
+    fmi2Real *x = (fmi2Real *)new_array(r, n, sizeof *x, 1);
+    fmi2Status status;
+    tracef("%s(n %zu, %s)\n", op_name, n, x ? "array" : "NULL");
+    switch (op) {
+    case OP_SET_CONTINUOUS_STATES:
+        for (size_t i = 0; x && i < n; i++) x[i] = pick(r, 2) ? interesting_real(r, NULL) : 0.5 - 0.25 * (double)i;
+        CALL(fmi2SetContinuousStates, s->c, x, n);
+        break;
+    case OP_GET_DERIVATIVES: CALL(fmi2GetDerivatives, s->c, x, n); break;
+    case OP_GET_EVENT_INDICATORS: CALL(fmi2GetEventIndicators, s->c, x, n); break;
+    case OP_GET_CONTINUOUS_STATES: CALL(fmi2GetContinuousStates, s->c, x, n); break;
+    default:
+        status = CALL(fmi2GetNominalsOfContinuousStates, s->c, x, n);
+        for (size_t i = 0; status == fmi2OK && x && i < n; i++)
+            if (!(x[i] > 0 && isfinite(x[i]))) violation("a nominal is %g, not finite and > 0", x[i]);
+        break;
+    }
+    free(x);
+}
+
+static void op_me_start(Reader *r, Slot *s) {
+    op_start(r, s);
+    fmi2EventInfo info;
+    tracef("  then fmi2NewDiscreteStates, fmi2EnterContinuousTimeMode\n");
+    CALL(fmi2NewDiscreteStates, s->c, &info);
+    CALL(fmi2EnterContinuousTimeMode, s->c);
+}
+
+static void op_me_steps(Reader *r, Slot *s) {
+    static const double H[] = {60.0, 600.0, 3600.0, 1e-3, 0.5, 86400.0};
+    const unsigned n = 1 + pick(r, 8);
+    const double h = H[pick(r, sizeof H / sizeof H[0])];
+    tracef("%u Euler steps of %g s\n", n, h);
+    for (unsigned k = 0; k < n; k++) {
+        const double t = current_time(s);
+        if (euler_step(s->c, t, h) > fmi2Warning) break;
+        s->time = t + h;
+    }
+}
+
+static void run_me_op(Reader *r, unsigned op, Slot *s) {
+    switch (op) {
+    case OP_ENTER_EVENT_MODE: tracef("%s\n", op_name); CALL(fmi2EnterEventMode, s->c); break;
+    case OP_NEW_DISCRETE_STATES: {
+        fmi2EventInfo info;
+        const int null_info = pick(r, 6) == 0;
+        tracef("%s(%s)\n", op_name, null_info ? "NULL" : "&info");
+        CALL(fmi2NewDiscreteStates, s->c, null_info ? NULL : &info);
+        break;
+    }
+    case OP_ENTER_CONTINUOUS_TIME_MODE: tracef("%s\n", op_name); CALL(fmi2EnterContinuousTimeMode, s->c); break;
+    case OP_COMPLETED_INTEGRATOR_STEP: {
+        fmi2Boolean enter_event = fmi2False, terminate = fmi2False;
+        const unsigned nulls = pick(r, 8);
+        tracef("%s(nulls %u)\n", op_name, nulls);
+        CALL(fmi2CompletedIntegratorStep, s->c, interesting_boolean(r), nulls == 0 ? NULL : &enter_event,
+             nulls == 1 ? NULL : &terminate);
+        break;
+    }
+    case OP_SET_TIME: {
+        const double t = pick(r, 2) ? current_time(s) + 60.0 * pick(r, 100) : interesting_real(r, NULL);
+        tracef("%s(%g)\n", op_name, t);
+        if (CALL(fmi2SetTime, s->c, t) == fmi2OK) {
+            s->time = t;
+            s->time_known = 1;
+        }
+        break;
+    }
+    case OP_ME_START: op_me_start(r, s); break;
+    case OP_ME_STEPS: op_me_steps(r, s); break;
+    default: op_me_array(r, s, op); break;
+    }
+}
+
 static void run_op(Reader *r, unsigned op, int slot) {
     Slot *s = &slots[slot];
     op_name = OP_NAMES[op];
@@ -1053,11 +1177,12 @@ static void run_op(Reader *r, unsigned op, int slot) {
     case OP_GET_STATUS: case OP_GET_REAL_STATUS: case OP_GET_INTEGER_STATUS: case OP_GET_BOOLEAN_STATUS:
     case OP_GET_STRING_STATUS: op_status(r, s, (int)op); break;
     case OP_START: op_start(r, s); break;
-    default: op_steps(r, s); break;
+    case OP_STEPS: op_steps(r, s); break;
+    default: run_me_op(r, op, s); break;
     }
 }
 
-static void prelude_instance(int slot, unsigned start) {
+static void prelude_instance(int slot, unsigned start, int me) {
     Slot *s = &slots[slot];
     const fmi2CallbackFunctions functions = {logger, calloc, free, NULL, &s->env};
     char name[32];
@@ -1065,7 +1190,9 @@ static void prelude_instance(int slot, unsigned start) {
     s->env.slot = slot;
     snprintf(s->env.name, sizeof s->env.name, "%s", name);
     tracef("fmi2Instantiate(%s)\n", name);
-    s->c = fmi2Instantiate(name, fmi2CoSimulation, MODEL_GUID, NULL, &functions, fmi2False, fmi2False);
+    s->me = me && MODEL_N_STATES > 0;
+    s->c = fmi2Instantiate(name, s->me ? fmi2ModelExchange : fmi2CoSimulation, MODEL_GUID, NULL, &functions,
+                           fmi2False, fmi2False);
     if (!s->c) violation("fmi2Instantiate with valid arguments returned NULL");
     s->env.name_known = 1;
     if (!start) return;
@@ -1107,7 +1234,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     for (int k = 0; k < (int)(prelude % (N_SLOTS + 1)); k++) {
         tracef("prelude slot %d: ", k);
         op_name = "prelude";
-        prelude_instance(k, (prelude >> (2 + k)) & 1u);
+        prelude_instance(k, (prelude >> (2 + k)) & 1u, (int)((prelude >> (5 + k)) & 1u));
     }
     for (op_index = 0; op_index < MAX_OPS && !exhausted(&r); op_index++) {
         const unsigned op = pick(&r, N_OPS);

@@ -368,9 +368,9 @@ static void group_instantiate(void) {
     c = instantiate_with(&env, "null-guid", fmi2CoSimulation, NULL, fmi2False);
     check(c == NULL && contains(env.message, "GUID"), "NULL GUID -> NULL, logged: %s", env.message);
     env_init(&env);
-    c = instantiate_with(&env, "me", fmi2ModelExchange, MODEL_GUID, fmi2False);
-    check(c == NULL && env.status == fmi2Error && contains(env.message, "Co-Simulation"),
-          "fmuType = fmi2ModelExchange -> NULL, logged: %s", env.message);
+    c = instantiate_with(&env, "bad-type", (fmi2Type)7, MODEL_GUID, fmi2False);
+    check(c == NULL && env.status == fmi2Error && contains(env.message, "fmuType = 7"),
+          "fmuType = 7 -> NULL, logged: %s", env.message);
     env_init(&env);
     c = instantiate_with(&env, NULL, fmi2CoSimulation, MODEL_GUID, fmi2False);
     check(c == NULL && env.status == fmi2Error && contains(env.message, "instanceName"),

@@ -8,6 +8,7 @@ typedef struct {
     DriftPropagator propagator;
     double earth_rate; /* rad/s */
     double start_time; /* s */
+    double sigma_reference; /* Model Exchange: sigma at the last completed integrator step */
 } ModelState;
 
 #endif
