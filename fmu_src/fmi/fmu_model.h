@@ -26,6 +26,7 @@ typedef struct {
     int slot;               /* index into the value array of its type */
     int has_start, has_min, has_max, positive;
     double start, min, max; /* integers and booleans are stored exactly as doubles */
+    int enumeration;        /* an Enumeration (VT_INTEGER): FMI 3.0 reads and writes it as Int64 */
 } VariableInfo;
 
 #include "model_variables.h" /* generated: sizes, value references, slots, GUID */

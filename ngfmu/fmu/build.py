@@ -26,6 +26,10 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 FMU_SRC = REPO_ROOT / "fmu_src"
 DEFAULT_DIST = REPO_ROOT / "dist"
 LAYER_SOURCE = "fmi/fmi2_cosim.c"
+FMI3_LAYER_SOURCE = "fmi/fmi3.c"
+FMI3_SUBDIR = "fmi3"
+"""FMI 3.0 editions go to ``dist/fmi3/``; the FMI 2.0 FMUs stay the default in ``dist/``."""
+FMI3_PLATFORM = "x86_64-linux"
 GENERATED_TABLE = "model_variables.c"
 
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
@@ -35,9 +39,10 @@ def _model_dir(spec: ModelSpec) -> Path:
     return FMU_SRC / "models" / spec.identifier
 
 
-def source_paths(spec: ModelSpec) -> list[Path]:
-    """The C files compiled into ``spec``'s binary, in the repository."""
-    return [FMU_SRC / LAYER_SOURCE] + [FMU_SRC / name for name in spec.sources]
+def source_paths(spec: ModelSpec, layer: str = LAYER_SOURCE) -> list[Path]:
+    """The C files compiled into ``spec``'s binary, in the repository: the generic FMI
+    layer ``layer`` (FMI 2.0 by default, or :data:`FMI3_LAYER_SOURCE`) and the model."""
+    return [FMU_SRC / layer] + [FMU_SRC / name for name in spec.sources]
 
 
 def header_paths(spec: ModelSpec) -> list[Path]:
@@ -46,14 +51,14 @@ def header_paths(spec: ModelSpec) -> list[Path]:
     return sorted(path for folder in folders for path in folder.glob("*.h"))
 
 
-def stage_sources(spec: ModelSpec, destination: Path) -> list[str]:
+def stage_sources(spec: ModelSpec, destination: Path, layer: str = LAYER_SOURCE) -> list[str]:
     """Copy the sources flat into ``destination`` with the generated table.
 
     Returns the names of the C files to compile, as listed in ``SourceFiles``.
     """
     destination.mkdir(parents=True, exist_ok=True)
     c_files = []
-    for path in [*source_paths(spec), *header_paths(spec)]:
+    for path in [*source_paths(spec, layer), *header_paths(spec)]:
         target = destination / path.name
         if target.exists():
             raise BuildError(f"two sources of {spec.identifier} are named {path.name}")
@@ -138,15 +143,48 @@ def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[
     return fmu
 
 
+def build_fmu_fmi3(spec: ModelSpec, dist: Path = DEFAULT_DIST,
+                   extra_flags: Sequence[str] = ()) -> Path:
+    """Build the FMI 3.0 edition ``dist/fmi3/<Model>.fmu`` (x86_64-linux) and return its
+    path: the same model sources and variable table as the FMI 2.0 FMU, compiled with
+    the FMI 3.0 layer. Raises :class:`BuildError` unless the binary exports exactly
+    :data:`ngfmu.fmu.platforms.FMI3_FUNCTIONS`."""
+    with tempfile.TemporaryDirectory(prefix=f"ngfmu-{spec.identifier}-fmi3-") as tmp:
+        sources = Path(tmp) / "sources"
+        c_files = stage_sources(spec, sources, FMI3_LAYER_SOURCE)
+        binary = compile_shared_library(sources, c_files, Path(tmp) / f"{spec.identifier}.so",
+                                        extra_flags)
+        exported = platforms.exported_symbols(binary)
+        if exported != set(platforms.FMI3_FUNCTIONS):
+            raise BuildError(
+                f"{binary.name} (FMI 3.0): missing exports "
+                f"{sorted(set(platforms.FMI3_FUNCTIONS) - exported)}, unexpected exports "
+                f"{sorted(exported - set(platforms.FMI3_FUNCTIONS))}")
+        folder = dist / FMI3_SUBDIR
+        folder.mkdir(parents=True, exist_ok=True)
+        fmu = folder / f"{spec.identifier}.fmu"
+        partial = fmu.with_suffix(".fmu.part")
+        with zipfile.ZipFile(partial, "w") as archive:
+            _write_zip_entry(archive, "modelDescription.xml",
+                             codegen.model_description_fmi3(spec).encode())
+            _write_zip_entry(archive, f"binaries/{FMI3_PLATFORM}/{spec.identifier}.so",
+                             binary.read_bytes())
+            _write_zip_entry(archive, "documentation/index.html", documentation(spec).encode())
+        partial.replace(fmu)
+    return fmu
+
+
 def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
               extra_flags: Sequence[str] = (), cross: bool = True) -> list[Path]:
-    """Build the FMUs named in ``models`` into ``dist``; by default all of them and the
-    container NGSystem.fmu that couples NGDrift and NGCompensator."""
+    """Build the FMUs named in ``models`` into ``dist``, and their FMI 3.0 editions into
+    ``dist/fmi3``; by default all of them and the container NGSystem.fmu that couples
+    NGDrift and NGCompensator."""
     names = list(MODELS) if models is None else list(models)
     unknown = [name for name in names if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
     built = [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
+    built += [build_fmu_fmi3(MODELS[name], dist, extra_flags) for name in names]
     if models is None and not extra_flags:
         built.append(build_container(dist, dist / "NGSystem.fmu"))
     return built

@@ -262,7 +262,110 @@ def c_table(spec: ModelSpec) -> str:
             _c_double(var.start),
             _c_double(var.minimum),
             _c_double(var.maximum),
+            str(int(var.type == "Enumeration")),
         ]
         lines.append("    { " + ", ".join(fields) + " },")
     lines += ["};", ""]
     return "\n".join(lines)
+
+
+# ---- FMI 3.0 -------------------------------------------------------------------------
+
+_FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
+              "Boolean": "Boolean"}
+
+
+def model_description_fmi3(spec: ModelSpec) -> str:
+    """The FMI 3.0 ``modelDescription.xml`` of ``spec``: the same variables, value
+    references, units and start values as the FMI 2.0 one, with FMI 3.0's types
+    (Float64, Int32, Enumeration) and structure."""
+    description = spec.description
+    if spec.model_exchange is not None:
+        description += ". " + spec.model_exchange
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0",
+        "modelName": spec.identifier,
+        "instantiationToken": spec.guid,
+        "description": description,
+        "version": spec.version,
+        "generationTool": f"ngfmu {__version__}",
+        "variableNamingConvention": "flat",
+    })
+    common = {"modelIdentifier": spec.identifier, "needsExecutionTool": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false",
+              "canGetAndSetFMUState": "true", "canSerializeFMUState": "true"}
+    if spec.has_model_exchange:
+        ET.SubElement(root, "ModelExchange", {
+            **common, "providesDirectionalDerivatives": "true",
+            # the step's end carries the unwrapped azimuth sigma to the next step
+            "needsCompletedIntegratorStep": "true"})
+    ET.SubElement(root, "CoSimulation", {
+        **common, "canHandleVariableCommunicationStepSize": "true",
+        "maxOutputDerivativeOrder": "0", "hasEventMode": "false"})
+
+    units = ET.SubElement(root, "UnitDefinitions")
+    for unit in UNITS:
+        element = ET.SubElement(units, "Unit", {"name": unit.name})
+        ET.SubElement(element, "BaseUnit", {k: str(v) for k, v in unit.base.items()})
+        for display, factor in unit.display.items():
+            ET.SubElement(element, "DisplayUnit", {"name": display, "factor": _number(factor)})
+
+    if spec.enumerations:
+        types = ET.SubElement(root, "TypeDefinitions")
+        for enumeration in spec.enumerations:
+            element = ET.SubElement(types, "EnumerationType", {
+                "name": enumeration.name, "description": enumeration.description})
+            for value, (name, item_description) in enumerate(enumeration.items):
+                ET.SubElement(element, "Item", {"name": name, "value": str(value),
+                                                "description": item_description})
+
+    categories = ET.SubElement(root, "LogCategories")
+    for name, category_description in LOG_CATEGORIES:
+        ET.SubElement(categories, "Category", {"name": name,
+                                               "description": category_description})
+
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": "0.0",
+        "stopTime": _number(spec.default_stop_time),
+        "tolerance": _number(spec.default_tolerance),
+        "stepSize": _number(spec.default_step_size),
+    })
+
+    vr_of = {var.name: vr for vr, var in enumerate(spec.variables)}
+    variables = ET.SubElement(root, "ModelVariables")
+    for vr, var in enumerate(spec.variables):
+        attributes = {"name": var.name, "valueReference": str(vr),
+                      "description": var.description, "causality": var.causality,
+                      "variability": var.variability}
+        if var.declared_type is not None:
+            attributes["declaredType"] = var.declared_type.name
+        if var.initial is not None:
+            attributes["initial"] = var.initial
+        if var.start is not None:
+            attributes["start"] = _number(var.start)
+        if var.derivative_of is not None:
+            attributes["derivative"] = str(vr_of[var.derivative_of])
+        for key, value in (("unit", var.unit), ("displayUnit", var.display_unit)):
+            if value:
+                attributes[key] = value
+        for key, limit in (("min", var.minimum), ("max", var.maximum)):
+            if limit is not None:
+                attributes[key] = _number(limit)
+        ET.SubElement(variables, _FMI3_TYPE[var.type], attributes)
+
+    structure = ET.SubElement(root, "ModelStructure")
+    outputs = [var for var in spec.variables if var.causality == "output"]
+    for var in outputs:
+        attributes = {"valueReference": str(vr_of[var.name])}
+        if var.depends_on is not None:
+            attributes["dependencies"] = " ".join(str(vr_of[n]) for n in var.depends_on)
+        ET.SubElement(structure, "Output", attributes)
+    states = " ".join(str(vr_of[var.name]) for var in spec.states)
+    for var in spec.derivatives:
+        ET.SubElement(structure, "ContinuousStateDerivative",
+                      {"valueReference": str(vr_of[var.name]), "dependencies": states})
+    for vr in sorted({vr_of[var.name] for var in (*outputs, *spec.derivatives)}):
+        ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr)})
+
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
