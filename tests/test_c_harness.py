@@ -9,6 +9,10 @@ it prints one line per check and ends with ``N passed, M failed``. It is built a
 (iii) under ThreadSanitizer for its ``threads`` group, where the runtime works.
 
 All builds use the project's strict warning flags (``-Werror``).
+
+The second harness tests/c/test_me_fmi3_ngdrift.c holds both generic layers (FMI 2.0 and
+FMI 3.0) and drives Model Exchange and the FMI 3.0 edition; it is built plain and under
+ASan + UBSan.
 """
 
 from __future__ import annotations
@@ -24,11 +28,18 @@ from pathlib import Path
 
 import pytest
 
-from ngfmu.fmu.build import stage_sources
-from ngfmu.fmu.compiler import SANITIZERS, WARNINGS, compiler, fmi_headers_dir
+from ngfmu.fmu.build import FMI3_LAYER_SOURCE, FMU_SRC, stage_sources
+from ngfmu.fmu.compiler import (
+    SANITIZERS,
+    WARNINGS,
+    compiler,
+    fmi_headers_dir,
+    sanitizers_unavailable,
+)
 from ngfmu.fmu.variables import NGDRIFT
 
 HARNESS = Path(__file__).resolve().parent / "c" / "test_fmi2_ngdrift.c"
+ME_FMI3_HARNESS = Path(__file__).resolve().parent / "c" / "test_me_fmi3_ngdrift.c"
 BASE_FLAGS = ("-std=c99", "-g", "-pthread")
 SUMMARY = re.compile(r"(\d+) passed, (\d+) failed")
 RUN_TIMEOUT = 300  # seconds; a hang is a failure, not a stuck test session
@@ -54,12 +65,22 @@ def staged(tmp_path_factory: pytest.TempPathFactory) -> Staged:
     return Staged(directory, tuple(stage_sources(NGDRIFT, directory)))
 
 
-def build(staged: Staged, flags: Sequence[str], output: Path) -> Path:
+@pytest.fixture(scope="module")
+def staged_both(tmp_path_factory: pytest.TempPathFactory) -> Staged:
+    """The NGDrift sources with both generic layers, FMI 2.0 and FMI 3.0."""
+    directory = tmp_path_factory.mktemp("ngdrift-sources-fmi3")
+    c_files = stage_sources(NGDRIFT, directory)
+    layer = FMU_SRC / FMI3_LAYER_SOURCE
+    shutil.copyfile(layer, directory / layer.name)
+    return Staged(directory, (*c_files, layer.name))
+
+
+def build(staged: Staged, flags: Sequence[str], output: Path, harness: Path = HARNESS) -> Path:
     """Compile the harness with every staged C file; fail the test on any diagnostic."""
     command = [
         compiler(), *BASE_FLAGS, *WARNINGS, *flags,
         "-I", str(staged.directory), "-I", str(fmi_headers_dir()),
-        *(str(staged.directory / name) for name in staged.c_files), str(HARNESS),
+        *(str(staged.directory / name) for name in staged.c_files), str(harness),
         "-o", str(output), "-lm",
     ]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
@@ -166,3 +187,25 @@ def test_harness_thread_sanitizer(staged: Staged, tmp_path: Path):
                         f"{result.stderr.strip()[-300:]}")
     assert_all_passed(result, "ThreadSanitizer")
     assert "ThreadSanitizer" not in result.stderr, result.stderr
+
+
+def test_model_exchange_and_fmi3_harness_plain(staged_both: Staged, tmp_path: Path):
+    binary = build(staged_both, ["-O2"], tmp_path / "me_fmi3_o2", ME_FMI3_HARNESS)
+    result = run([str(binary)])
+    n = assert_all_passed(result, "-O2")
+    assert n > 50, result.stdout
+    for line in ("RK4 on the ME interface agrees with Co-Simulation",
+                 "FMI 3.0 Co-Simulation: the FMI 2.0 bits",
+                 "FMI 3.0 Model Exchange: the FMI 2.0 bits",
+                 "d(der k)/dk . v against central differences"):
+        assert f"ok   {line}" in result.stdout, line
+
+
+def test_model_exchange_and_fmi3_harness_under_sanitizers(staged_both: Staged, tmp_path: Path):
+    reason = sanitizers_unavailable(tmp_path)
+    if reason is not None:
+        pytest.skip(reason)
+    binary = build(staged_both, ["-O1", *SANITIZERS], tmp_path / "me_fmi3_asan", ME_FMI3_HARNESS)
+    result = run([str(binary)])
+    assert_all_passed(result, "AddressSanitizer + UndefinedBehaviorSanitizer")
+    assert "Sanitizer" not in result.stderr, result.stderr
