@@ -1,8 +1,9 @@
 """Fuzz the FMI 2.0 API of the FMUs under AddressSanitizer and UndefinedBehaviorSanitizer.
 
-    python tests/fuzz.py --model NGDrift --runs 100000 [--seconds S] [--corpus DIR]
+    python tests/fuzz.py --model NGDrift --runs 100000 [--seconds S] [--corpus DIR] [--edition 3]
 
-For each model, the harness ``tests/c/fuzz_fmi2.c`` is linked with the model's staged
+For each model, the harness ``tests/c/fuzz_fmi2.c`` (with ``--edition 3``:
+``tests/c/fuzz_fmi3.c`` and the FMI 3.0 layer) is linked with the model's staged
 sources (:func:`ngfmu.fmu.build.stage_sources`) and
 
 * with clang and libFuzzer: built with ``-fsanitize=fuzzer,address,undefined
@@ -12,7 +13,8 @@ sources (:func:`ngfmu.fmu.build.stage_sources`) and
   ``-DFUZZ_STANDALONE``, whose ``main()`` runs ``--runs`` pseudo-random inputs from a
   seeded xorshift generator (no coverage guidance).
 
-It prints one summary line per model, ``<Model>: <driver>: N sequences, M crashes``,
+It prints one summary line per model, ``<Model>: <driver>: N sequences, M crashes``
+(``<Model> (FMI 3.0): ...`` for the FMI 3.0 edition),
 with executions, coverage (libFuzzer's ``cov``: edges, ``ft``: features), corpus size
 and time; on a crash the report, the input file and how to replay it. Exit status 0
 when no model crashed, 1 on a crash, 2 when a build failed.
@@ -40,11 +42,14 @@ try:
 except ModuleNotFoundError:  # run as a script from a checkout: python tests/fuzz.py
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ngfmu.fmu.build import stage_sources
+from ngfmu.fmu.build import FMI3_LAYER_SOURCE, LAYER_SOURCE, stage_sources
 from ngfmu.fmu.compiler import SANITIZERS, WARNINGS, BuildError, compiler, fmi_headers_dir
 from ngfmu.fmu.variables import MODELS, ModelSpec
 
 HARNESS = Path(__file__).resolve().parent / "c" / "fuzz_fmi2.c"
+HARNESSES = {2: (HARNESS, LAYER_SOURCE),
+             3: (Path(__file__).resolve().parent / "c" / "fuzz_fmi3.c", FMI3_LAYER_SOURCE)}
+"""Per FMI edition: the harness and the generic layer it is linked with."""
 BASE_FLAGS = ("-std=c99", "-g", "-O1")
 LIBFUZZER_FLAGS = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
                    "-fno-omit-frame-pointer")
@@ -136,32 +141,42 @@ def _compile(command: list[str]) -> None:
         raise BuildError(f"compiling the fuzzer failed:\n{' '.join(command)}\n{result.stderr}")
 
 
-def _sources(spec: ModelSpec, workdir: Path) -> tuple[list[str], list[str]]:
+def _sources(spec: ModelSpec, workdir: Path, edition: int = 2) -> tuple[list[str], list[str]]:
     """(include flags, C files) of the harness and the model's staged sources."""
-    staged = workdir / f"{spec.identifier}-sources"
+    harness, layer = HARNESSES[edition]
+    staged = workdir / f"{spec.identifier}-fmi{edition}-sources"
     if staged.exists():
         shutil.rmtree(staged)
-    c_files = stage_sources(spec, staged)
+    c_files = stage_sources(spec, staged, layer)
     includes = ["-I", str(staged), "-I", str(fmi_headers_dir())]
-    return includes, [*(str(staged / name) for name in c_files), str(HARNESS)]
+    return includes, [*(str(staged / name) for name in c_files), str(harness)]
 
 
-def build_libfuzzer(spec: ModelSpec, workdir: Path) -> Path:
+def _suffix(edition: int) -> str:
+    return "" if edition == 2 else f"_fmi{edition}"
+
+
+def label(spec: ModelSpec, edition: int = 2) -> str:
+    """How the summary line names the model: ``NGDrift`` or ``NGDrift (FMI 3.0)``."""
+    return spec.identifier if edition == 2 else f"{spec.identifier} (FMI {edition}.0)"
+
+
+def build_libfuzzer(spec: ModelSpec, workdir: Path, edition: int = 2) -> Path:
     """The libFuzzer binary of ``spec`` (clang, ASan + UBSan), in ``workdir``."""
     cc = clang()
     if cc is None:
         raise BuildError("clang is not installed")
-    includes, files = _sources(spec, workdir)
-    output = workdir / f"fuzz_{spec.identifier}_libfuzzer"
+    includes, files = _sources(spec, workdir, edition)
+    output = workdir / f"fuzz_{spec.identifier}{_suffix(edition)}_libfuzzer"
     _compile([cc, *BASE_FLAGS, *WARNINGS, *LIBFUZZER_FLAGS, *includes, *files, "-o", str(output),
               "-lm"])
     return output
 
 
-def build_standalone(spec: ModelSpec, workdir: Path) -> Path:
+def build_standalone(spec: ModelSpec, workdir: Path, edition: int = 2) -> Path:
     """The standalone random driver of ``spec`` (system compiler, ASan + UBSan), in ``workdir``."""
-    includes, files = _sources(spec, workdir)
-    output = workdir / f"fuzz_{spec.identifier}_standalone"
+    includes, files = _sources(spec, workdir, edition)
+    output = workdir / f"fuzz_{spec.identifier}{_suffix(edition)}_standalone"
     _compile([compiler(), *BASE_FLAGS, *WARNINGS, *SANITIZERS, "-DFUZZ_STANDALONE", *includes,
               *files, "-o", str(output), "-lm"])
     return output
@@ -247,24 +262,26 @@ def _report_crash(model: str, result: FuzzResult, binary: Path, keep: Path) -> N
 
 def fuzz_model(spec: ModelSpec, args: argparse.Namespace, workdir: Path, reason: str | None) -> int:
     """Builds and runs the fuzzer of one model; prints its summary. Returns 0, 1 (crash) or 2."""
-    keep = Path.cwd() / "fuzz-artifacts" / spec.identifier
+    edition = args.edition
+    name = f"{spec.identifier}{_suffix(edition)}"
+    keep = Path.cwd() / "fuzz-artifacts" / name
     try:
         if reason is None:
-            binary = build_libfuzzer(spec, workdir)
-            corpus = args.corpus / spec.identifier if args.corpus else None
-            result = run_libfuzzer(binary, args.runs, workdir / f"{spec.identifier}-artifacts",
+            binary = build_libfuzzer(spec, workdir, edition)
+            corpus = args.corpus / name if args.corpus else None
+            result = run_libfuzzer(binary, args.runs, workdir / f"{name}-artifacts",
                                    args.seconds, corpus, args.seed, args.timeout)
         else:
-            binary = build_standalone(spec, workdir)
-            result = run_standalone(binary, args.runs, workdir / f"{spec.identifier}-run",
+            binary = build_standalone(spec, workdir, edition)
+            result = run_standalone(binary, args.runs, workdir / f"{name}-run",
                                     args.seed if args.seed is not None else 1, args.seconds,
                                     timeout=args.timeout)
     except BuildError as error:
-        print(f"{spec.identifier}: {error}", file=sys.stderr)
+        print(f"{label(spec, edition)}: {error}", file=sys.stderr)
         return 2
-    print(result.summary(spec.identifier), flush=True)
+    print(result.summary(label(spec, edition)), flush=True)
     if result.crashes:
-        _report_crash(spec.identifier, result, binary, keep)
+        _report_crash(label(spec, edition), result, binary, keep)
         return 1
     return 0
 
@@ -285,6 +302,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--timeout", type=int, default=DEFAULT_TIMEOUT,
                         help=f"seconds per input before it counts as a hang "
                              f"(default {DEFAULT_TIMEOUT})")
+    parser.add_argument("--edition", type=int, choices=sorted(HARNESSES), default=2,
+                        help="the FMI edition to fuzz: 2 (dist/*.fmu, default) or 3 "
+                             "(dist/fmi3/*.fmu)")
     parser.add_argument("--standalone", action="store_true",
                         help="use the standalone driver even when libFuzzer is available")
     parser.add_argument("--workdir", type=Path, default=None,

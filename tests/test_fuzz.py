@@ -1,4 +1,4 @@
-"""Short CI runs of the FMI fuzzer tests/c/fuzz_fmi2.c against every built model.
+"""Short CI runs of the FMI fuzzers tests/c/fuzz_fmi2.c and fuzz_fmi3.c against every model.
 
 Per model in :data:`ngfmu.fmu.variables.MODELS`:
 
@@ -78,6 +78,20 @@ def test_standalone_driver_under_sanitizers(model: str, tmp_path: Path):
     result = fuzz_script("--model", model, "--standalone", "--runs", str(STANDALONE_SEQUENCES),
                          "--seed", "1", workdir=tmp_path)
     assert_no_crash(result, model, "standalone", STANDALONE_SEQUENCES)
+
+
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_fmi3_standalone_driver_under_sanitizers(model: str, tmp_path: Path):
+    result = fuzz_script("--model", model, "--edition", "3", "--standalone", "--runs",
+                         str(STANDALONE_SEQUENCES), "--seed", "1", workdir=tmp_path)
+    assert_no_crash(result, f"{model} (FMI 3.0)", "standalone", STANDALONE_SEQUENCES)
+
+
+@pytest.mark.usefixtures("libfuzzer")
+def test_fmi3_libfuzzer_run(tmp_path: Path):
+    result = fuzz_script("--model", "NGDrift", "--edition", "3", "--runs",
+                         str(LIBFUZZER_RUNS // 2), "--seed", "1", workdir=tmp_path)
+    assert_no_crash(result, "NGDrift (FMI 3.0)", "libFuzzer", LIBFUZZER_RUNS // 2)
 
 
 @pytest.mark.parametrize("model", sorted(MODELS))
