@@ -12,39 +12,95 @@ import numpy as np
 
 from ngfmu.errors import USAGE_ERROR_EXIT_CODE, UserError
 from ngfmu.fmu import build
-from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC, ModelSpec
 
 DEFAULT_FMU = build.DEFAULT_DIST / "NGDrift.fmu"
 
 
+COEFFICIENT_OPTIONS = ("m11", "m12", "m21", "m22")
+ANGLE_OPTIONS = {"latitude_deg": "latitude", "rho0_deg": "rho0", "sigma0_deg": "sigma0"}
+"""The degree options of ``simulate`` and the FMU parameter (rad) each one sets."""
+
+
+def _option(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _simulate_parameters(args: argparse.Namespace, spec: ModelSpec) -> dict[str, float]:
+    """NGDrift's parameters (SI) from the options; a bad option is a :class:`UserError`
+    in the option's own units (degrees, days, seconds)."""
+
+    def check(dest: str, value: float, low: float, high: float, unit: str) -> float:
+        if not (math.isfinite(value) and low <= value <= high):
+            raise UserError(f"{_option(dest)} {value:g}: must be in [{low:g}, {high:g}]"
+                            + (f" ({unit})" if unit else ""))
+        return value
+
+    parameters = {}
+    for name in COEFFICIENT_OPTIONS:
+        var = spec.variable(name)
+        parameters[name] = check(name, getattr(args, name), var.minimum, var.maximum, "")
+    for dest, name in ANGLE_OPTIONS.items():
+        var = spec.variable(name)
+        low = -math.inf if var.minimum is None else round(math.degrees(var.minimum), 9)
+        high = math.inf if var.maximum is None else round(math.degrees(var.maximum), 9)
+        parameters[name] = math.radians(check(dest, getattr(args, dest), low, high, "degrees"))
+    if not (math.isfinite(args.days) and args.days > 0):
+        raise UserError(f"--days {args.days:g}: must be > 0 (days)")
+    if not (math.isfinite(args.step_s) and 0 < args.step_s <= args.days * DAY):
+        raise UserError(f"--step-s {args.step_s:g}: must be > 0 and at most the run, "
+                        f"--days {args.days:g} = {args.days * DAY:g} s")
+    return parameters
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from ngfmu.plots.figures import plot_axis_trajectory
-    from ngfmu.run.simulation import ParameterError, simulate, write_csv
+    from ngfmu.run.driver import FmuInstance, sample_count
+    from ngfmu.run.outputs import output_file
+    from ngfmu.run.simulation import csv_units, model_spec
+    from ngfmu.run.stream import CsvWriter, Decimator, Progress
 
-    if not args.fmu.is_file():
+    if not args.fmu.exists():
         print(f"error: {args.fmu} not found; run 'ngfmu build' first", file=sys.stderr)
         return 1
-    parameters = {name: getattr(args, name) for name in ("m11", "m12", "m21", "m22")}
-    parameters.update(latitude=math.radians(args.latitude_deg), rho0=math.radians(args.rho0_deg),
-                      sigma0=math.radians(args.sigma0_deg))
-    try:
-        result = simulate(args.fmu, parameters, stop_time=args.days * DAY,
-                          output_interval=args.step_s)
-    except ParameterError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    k = np.column_stack([result["k_x"], result["k_y"], result["k_z"]])
-    final = result[-1]
-    print(f"{args.fmu.name}: {len(result)} samples over {args.days:g} days")
+    spec = model_spec(args.fmu, "--fmu")
+    parameters = _simulate_parameters(args, spec)
+    csv = output_file(args.csv, "--csv") if args.csv else None
+    plot = output_file(args.plot, "--plot") if args.plot else None
+    stop = args.days * DAY
+    outputs = [v.name for v in spec.variables if v.causality == "output"]
+    shown = Decimator(sample_count(stop, args.step_s) + 1, key="drift_angle")
+    progress = Progress("simulate", stop, enabled=not args.quiet)
+    with FmuInstance(args.fmu, option="--fmu") as fmu:
+        writer = CsvWriter(csv, ["time", *outputs], csv_units(spec)) if csv else None
+        try:
+            for chunk in fmu.chunks(parameters, stop_time=stop, output_interval=args.step_s,
+                                    outputs=outputs):
+                if writer:
+                    writer.write(chunk)
+                shown.add(chunk)
+                progress.update(float(chunk["time"][-1]))
+        finally:
+            if writer:
+                writer.close()
+    progress.done()
+    final = shown.last[0]
+    print(f"{args.fmu.name}: {shown.rows} samples over {args.days:g} days")
     print(f"  final axis k = ({final['k_x']:.9f}, {final['k_y']:.9f}, {final['k_z']:.9f})")
     print(f"  rho = {math.degrees(final['rho']):.6f} deg, "
           f"sigma = {math.degrees(final['sigma']):.6f} deg")
     print(f"  drift angle = {final['drift_angle'] * RAD_TO_ARCSEC:.3f} arcsec "
           f"({math.degrees(final['drift_angle']):.6f} deg)")
-    if args.csv:
-        print(f"wrote {write_csv(result, args.csv)}")
-    if args.plot:
-        print(f"wrote {plot_axis_trajectory(result['time'], k, result['drift_angle'], args.plot)}")
+    if csv:
+        print(f"wrote {csv}")
+    if plot:
+        kept = shown.result()
+        k = np.column_stack([kept["k_x"], kept["k_y"], kept["k_z"]])
+        title = ("NGDrift: " + ", ".join(f"{m} = {parameters[m]:g}" for m in COEFFICIENT_OPTIONS)
+                 + f"\nφ = {args.latitude_deg:g}°, ρ0 = {args.rho0_deg:g}°, "  # noqa: RUF001
+                 f"σ0 = {args.sigma0_deg:g}°; {args.days:g} days, "  # noqa: RUF001
+                 f"outputs every {args.step_s:g} s")
+        print(f"wrote {plot_axis_trajectory(kept['time'], k, kept['drift_angle'], plot, title)}")
     return 0
 
 
@@ -78,9 +134,11 @@ def _accuracy(args: argparse.Namespace) -> int:
 
 def _paper(args: argparse.Namespace) -> int:
     from ngfmu.reports.paper import reproduce
+    from ngfmu.run.outputs import output_dir
 
     if not _fmus_present(args.dist):
         return 1
+    output_dir(args.out)
     print(f"wrote {reproduce(args.dist, args.out)}")
     return 0
 
@@ -107,8 +165,10 @@ def parser() -> argparse.ArgumentParser:
                    help="initial azimuth of the axis, degrees")
     s.add_argument("--days", type=float, default=3.0, help="simulated time in days")
     s.add_argument("--step-s", type=float, default=600.0, help="output interval in seconds")
-    s.add_argument("--csv", type=Path, help="write all outputs to this CSV file (SI units)")
+    s.add_argument("--csv", type=Path, help="write all outputs to this CSV file (SI units, "
+                   "in the headers: time_s, rho_rad, ...), streamed as they are computed")
     s.add_argument("--plot", type=Path, help="write a PNG of the axis trajectory and drift angle")
+    s.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     s.set_defaults(run=_simulate)
 
     r = commands.add_parser("bench", help="time NGDrift against the scipy reference")
@@ -121,8 +181,9 @@ def parser() -> argparse.ArgumentParser:
                             "full model and write a Markdown report")
     a.add_argument("--dist", type=Path, default=build.DEFAULT_DIST,
                    help="folder with NGDrift.fmu and NGCompensator.fmu (default: %(default)s)")
-    a.add_argument("--out", type=Path, default=Path("docs/accuracy.md"),
-                   help="the report (a .json with all figures is written beside it)")
+    a.add_argument("--out", type=Path, default=Path("out/accuracy/accuracy.md"),
+                   help="the report (a .json with all figures is written beside it; default: "
+                   "%(default)s; the repository's copy is docs/accuracy.md)")
     a.set_defaults(run=_accuracy)
 
     from ngfmu.run import system

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
+from ngfmu.cli import main
 from ngfmu.fmu.variables import DAY
 from ngfmu.run import system
-from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario
+from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ENGINES = ("driver", "ssp", "container")
@@ -50,10 +51,15 @@ def test_scenario_errors_name_the_key(tmp_path, text, message):
 
 
 def test_scenario_defaults_and_examples(tmp_path):
-    empty = load_scenario(_write(tmp_path, ""))
-    assert empty == Scenario(name="scenario")
+    assert scenario_from_dict({}) == Scenario(name="scenario")
+    with pytest.raises(ScenarioError, match="the scenario is empty"):
+        load_scenario(_write(tmp_path, "# nothing but a comment\n"))
     partial = load_scenario(_write(tmp_path, "[gyro]\nm21 = 0.05\n"))
     assert partial.compensator["m21"] == 0.05  # the estimates default to the true values
+    # the physical keys left out are listed with their defaults
+    assert partial.defaults == ("[gyro] m11 = 0.01, m12 = 0.01, m22 = 0.01",
+                                "[site] latitude_deg = 45",
+                                "[axis] rho0_deg = 50, sigma0_deg = 0")
     for path in sorted(EXAMPLES.glob("*.toml")):
         scenario = load_scenario(path)
         assert scenario.name == path.stem
@@ -61,10 +67,44 @@ def test_scenario_defaults_and_examples(tmp_path):
         "well_calibrated", "miscalibrated", "settles_at_pole"}
 
 
-def test_communication_points_cover_the_run():
+def test_communication_points_end_at_the_run_length():
     scenario = Scenario(days=1.0, step_s=7000.0)
     assert scenario.n_steps == 13
-    assert scenario.times[-1] >= DAY > scenario.times[-2]
+    assert scenario.times[-1] == DAY
+    assert scenario.times[-2] == 12 * 7000.0
+    assert scenario.last_step_s == DAY - 12 * 7000.0
+    assert scenario.time_points(10, 20) == scenario.times[10:]
+    assert Scenario(days=1.0, step_s=3600.0).times == [i * 3600.0 for i in range(25)]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_step_that_does_not_divide_the_run_ends_at_the_run_length(fmu_dir, engine):
+    """days = 0.5, step 7000 s: six steps of 7000 s and a last one of 1200 s, on every
+    engine (the container steps internally at gcd(7000, 1200) = 200 s)."""
+    scenario = Scenario(days=0.5, step_s=7000.0, engine=engine)
+    result = system.run_engine(scenario, fmu_dir)
+    np.testing.assert_array_equal(result["time"], [*(i * 7000.0 for i in range(7)), DAY / 2])
+    if engine == "container":
+        assert system.container_step(scenario) == 200.0
+    # NGDrift's results at a given time do not depend on the communication steps
+    with system.FmuInstance(fmu_dir / "NGDrift.fmu") as drift:
+        alone = drift.run(scenario.drift_parameters(), stop_time=DAY / 2, output_interval=600.0,
+                          outputs=list(system.AXIS))
+    for name in system.AXIS:
+        assert result[name][-1] == alone[name][-1]
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"engine": "ssp", "days": 36500.0}, "[run] engine = 'ssp' keeps every step in memory"),
+    ({"engine": "container", "days": 36500.0},
+     "[run] engine = 'container' keeps every step in memory"),
+    ({"engine": "container", "days": 1.0, "step_s": 7000.0001},
+     "engine = 'container' steps NGSystem.fmu at a fixed step"),
+])
+def test_engines_refuse_what_they_cannot_run_before_starting(change, message):
+    with pytest.raises(ScenarioError) as error:
+        system.check_engine(replace(Scenario(), **change))
+    assert message in str(error.value)
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +197,59 @@ def test_run_scenario_writes_csv_and_plots(fmu_dir, tmp_path):
     scenario = Scenario(days=0.25, step_s=1800.0, engine="driver", name="short")
     written = system.run_scenario(scenario, fmu_dir, tmp_path / "out", progress=False)
     table = np.genfromtxt(written["csv"], delimiter=",", names=True)
-    assert table.dtype.names == system.COLUMNS
+    assert table.dtype.names == ("time_s", "k_x", "k_y", "k_z", "k_hat_x", "k_hat_y",
+                                 "k_hat_z", "residual_rad")
     assert len(table) == scenario.n_steps + 1
     for kind in ("axes", "residual"):
         assert written[kind].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_streamed_results_are_the_engine_results(fmu_dir, tmp_path):
+    """The driver's chunks, written as they come, are its whole result bit for bit."""
+    scenario = Scenario(days=2.0, step_s=700.0, engine="driver")
+    whole = system.run_driver(scenario, fmu_dir)
+    chunks = list(system.driver_chunks(scenario, fmu_dir, chunk_rows=100))
+    assert len(chunks) == math.ceil(len(whole) / 100)
+    streamed = np.concatenate(chunks)
+    written = system.run_scenario(scenario, fmu_dir, tmp_path, progress=False)
+    table = np.genfromtxt(written["csv"], delimiter=",", names=True)
+    for name in system.COLUMNS:
+        np.testing.assert_array_equal(streamed[name], whole[name], err_msg=name)
+        column = {"time": "time_s", "residual": "residual_rad"}.get(name, name)
+        np.testing.assert_array_equal(table[column], whole[name], err_msg=name)
+
+
+def _one_line_error(capsys, argv: list[str], expected: str) -> None:
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], err
+
+
+def test_system_command_refuses_before_running(fmu_dir, tmp_path, capsys):
+    century = _write(tmp_path, "[gyro]\nm11 = 0.01\n[site]\nlatitude_deg = 45\n"
+                     "[run]\ndays = 36500\nengine = 'driver'\n")
+    blocker = tmp_path / "taken"
+    blocker.write_text("an existing file")
+    # 100 years on the driver: the checks must come first, or this would run for minutes
+    _one_line_error(capsys, ["system", str(century), "--dist", str(fmu_dir), "--out",
+                             str(blocker)], f"--out {blocker}: is a file, not a folder")
+    _one_line_error(capsys, ["system", str(century), "--dist", str(fmu_dir), "--out",
+                             str(tmp_path / "o"), "--engine", "ssp"],
+                    "[run] engine = 'ssp' keeps every step in memory")
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    _one_line_error(capsys, ["system", str(empty), "--dist", str(fmu_dir)],
+                    "the scenario is empty")
+
+
+def test_system_command_says_which_defaults_it_used(fmu_dir, tmp_path, capsys):
+    path = _write(tmp_path, "[gyro]\nm11 = 0.02\n[run]\ndays = 0.1\nstep_s = 3600\n"
+                  "engine = 'driver'\n")
+    assert main(["system", str(path), "--dist", str(fmu_dir), "--out", str(tmp_path / "o"),
+                 "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert "note: " in captured.err
+    assert "[site] latitude_deg = 45" in captured.err
+    assert "to 0.1 d" in captured.out

@@ -1,4 +1,11 @@
-"""Plots of simulation results (matplotlib, written to files)."""
+"""Plots of simulation results (matplotlib, written to files).
+
+Every figure is readable whatever the run: the sphere is the orthographic view centred
+on the track and zoomed onto it, the (sigma, rho) panel wraps sigma or turns into a
+polar view near a pole (:mod:`ngfmu.plots.sphere`), angles are in arc-seconds,
+arc-minutes or degrees and times in hours, days or years as the data need, and the
+caller's title carries the parameters of the run.
+"""
 
 from __future__ import annotations
 
@@ -12,109 +19,65 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ngfmu.fmu.variables import AXIS, PREDICTION
-from ngfmu.units import DAY, RAD_TO_ARCSEC
+from ngfmu.plots.sphere import Track, angle_unit, draw_sigma_rho, draw_track_view, time_unit
+
+
+def _time_series(ax: plt.Axes, time: np.ndarray, angle: np.ndarray, colour: str,
+                 what: str) -> None:
+    """``angle`` (rad) against ``time`` (s), both in units that suit them."""
+    seconds, name = time_unit(float(np.max(time)) if len(time) else 0.0)
+    unit = angle_unit(float(np.max(np.abs(angle))) if len(angle) else 0.0)
+    ax.plot(time / seconds, angle * unit.factor, color=colour)
+    ax.set_xlabel(f"time ({name})")
+    ax.set_ylabel(f"{what} ({unit.symbol})")
+    ax.grid(True, alpha=0.4)
+
+
+def _save(fig: plt.Figure, path: str | Path, dpi: int) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
 
 
 def plot_axis_trajectory(time: np.ndarray, k: np.ndarray, drift_angle: np.ndarray,
                          path: str | Path, title: str = "Rotor axis drift") -> Path:
-    """The axis tip on the unit sphere, its track in (sigma, rho) and its drift angle.
+    """The axis tip in an orthographic view, its track in (sigma, rho), its drift angle.
 
     ``time`` in seconds, ``k`` an (n, 3) array of unit vectors in the inertial frame,
-    ``drift_angle`` in radians.
+    ``drift_angle`` in radians; ``title`` should name the parameters of the run.
     """
-    path = Path(path)
-    fig = plt.figure(figsize=(15, 5))
-    ax = fig.add_subplot(1, 3, 1, projection="3d")
-    u, v = np.mgrid[0 : 2 * np.pi : 37j, 0 : np.pi : 19j]
-    ax.plot_wireframe(np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v),
-                      color="0.85", linewidth=0.5)
-    ax.plot(k[:, 0], k[:, 1], k[:, 2], color="C0", linewidth=1.2, label="axis tip")
-    ax.scatter(*k[0], color="C2", s=30, label="start")
-    ax.scatter(*k[-1], color="C3", s=30, label="end")
-    ax.set_xlabel(r"$\xi_1$")
-    ax.set_ylabel(r"$\xi_2$")
-    ax.set_zlabel(r"$\xi_3$ (Earth's axis)")
-    ax.set_box_aspect((1, 1, 1))
-    ax.legend(loc="upper left", fontsize="small")
-    ax.set_title("Axis on the unit sphere (inertial frame)")
-
-    track = fig.add_subplot(1, 3, 2)
-    rho = np.degrees(np.arctan2(np.hypot(k[:, 0], k[:, 1]), k[:, 2]))
-    sigma = np.degrees(np.unwrap(np.arctan2(k[:, 1], k[:, 0])))
-    track.plot(sigma, rho, color="C0")
-    track.scatter(sigma[0], rho[0], color="C2", s=30, label="start")
-    track.scatter(sigma[-1], rho[-1], color="C3", s=30, label="end")
-    track.invert_yaxis()
-    track.set_xlabel(r"azimuth $\sigma$ (deg)")
-    track.set_ylabel(r"polar distance $\rho$ from the Earth's axis (deg)")
-    track.grid(True, alpha=0.4)
-    track.legend(fontsize="small")
-    track.set_title("Track of the axis tip")
-
-    ax2 = fig.add_subplot(1, 3, 3)
-    ax2.plot(time / DAY, drift_angle * RAD_TO_ARCSEC, color="C0")
-    ax2.set_xlabel("time (days)")
-    ax2.set_ylabel("angle from the initial axis (arcsec)")
-    ax2.grid(True, alpha=0.4)
-    ax2.set_title("Drift angle")
+    fig = plt.figure(figsize=(17, 5.8))
+    tracks = [Track(k, "axis tip k")]
+    draw_track_view(fig.add_subplot(1, 3, 1), tracks)
+    draw_sigma_rho(fig, (1, 3, 2), tracks)
+    ax = fig.add_subplot(1, 3, 3)
+    _time_series(ax, time, drift_angle, "C0", "angle from the initial axis")
+    ax.set_title("Drift angle", fontsize=10)
     fig.suptitle(title)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, 110)
 
 
 def plot_system_axes(result: np.ndarray, path: str | Path, title: str) -> Path:
-    """True and predicted axis on the unit sphere and their (sigma, rho) tracks."""
+    """True and predicted axis in an orthographic view and in (sigma, rho)."""
     k = np.column_stack([result[n] for n in AXIS])
     k_hat = np.column_stack([result[n] for n in PREDICTION])
-    fig = plt.figure(figsize=(12, 5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    u, v = np.mgrid[0 : 2 * np.pi : 37j, 0 : np.pi : 19j]
-    ax.plot_wireframe(np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v),
-                      color="0.85", linewidth=0.5)
-    ax.plot(*k.T, color="C0", linewidth=1.4, label="true axis k (NGDrift)")
-    ax.plot(*k_hat.T, color="C1", linewidth=1.0, linestyle="--",
-            label="predicted axis k_hat (NGCompensator)")
-    ax.scatter(*k[0], color="C2", s=30, label="start")
-    ax.set_xlabel(r"$\xi_1$")
-    ax.set_ylabel(r"$\xi_2$")
-    ax.set_zlabel(r"$\xi_3$ (Earth's axis)")
-    ax.set_box_aspect((1, 1, 1))
-    ax.legend(loc="upper left", fontsize="small")
-    ax.set_title("Axis on the unit sphere (inertial frame)")
-    track = fig.add_subplot(1, 2, 2)
-    for vec, style, label in ((k, "-", "true k"), (k_hat, "--", "predicted k_hat")):
-        rho = np.degrees(np.arctan2(np.hypot(vec[:, 0], vec[:, 1]), vec[:, 2]))
-        sigma = np.degrees(np.unwrap(np.arctan2(vec[:, 1], vec[:, 0])))
-        track.plot(sigma, rho, linestyle=style, label=label)
-    track.invert_yaxis()
-    track.set_xlabel(r"azimuth $\sigma$ (deg)")
-    track.set_ylabel(r"polar distance $\rho$ from the Earth's axis (deg)")
-    track.grid(True, alpha=0.4)
-    track.legend(fontsize="small")
-    track.set_title("Track of the axis tip")
+    tracks = [Track(k, "true axis k (NGDrift)", "C0", "-"),
+              Track(k_hat, "predicted k_hat (NGCompensator)", "C1", "--")]
+    fig = plt.figure(figsize=(13, 6))
+    draw_track_view(fig.add_subplot(1, 2, 1), tracks)
+    draw_sigma_rho(fig, (1, 2, 2), tracks)
     fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, 110)
 
 
 def plot_system_residual(result: np.ndarray, path: str | Path, title: str) -> Path:
-    """The residual (arcsec) against time (days)."""
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(result["time"] / DAY, result["residual"] * RAD_TO_ARCSEC, color="C3")
-    ax.set_xlabel("time (days)")
-    ax.set_ylabel("residual angle(k, k_hat) (arcsec)")
-    ax.grid(True, alpha=0.4)
-    ax.set_title(title)
+    """The residual angle(k, k_hat) against time, in units that suit it."""
+    fig, ax = plt.subplots(figsize=(9, 5))
+    _time_series(ax, result["time"], result["residual"], "C3", "residual angle(k, k_hat)")
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, 110)

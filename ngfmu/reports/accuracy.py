@@ -23,6 +23,7 @@ import numpy as np
 from ngfmu.fmu.variables import COMPENSATION_METHOD, DAY, RAD_TO_ARCSEC
 from ngfmu.models.reference import great_circle_angle
 from ngfmu.run.driver import FmuInstance
+from ngfmu.run.outputs import output_file
 
 HORIZONS_DAYS = (1, 3, 30)
 LATITUDES_DEG = (-60, -30, 0, 30, 60)
@@ -188,7 +189,12 @@ def report(figures: dict[str, object]) -> str:
 
 
 def run(fmu_dir: Path, out: Path) -> Path:
-    """Measure, write ``out`` (Markdown) and ``out`` with suffix .json; return ``out``."""
+    """Measure, write ``out`` (Markdown) and ``out`` with suffix .json; return ``out``.
+
+    Both paths are checked before the measurements start.
+    """
+    output_file(out, "--out")
+    output_file(out.with_suffix(".json"), "--out")
     figures = measure(fmu_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(report(figures))

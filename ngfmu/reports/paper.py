@@ -36,7 +36,9 @@ import numpy as np
 
 from ngfmu.fmu.variables import COMPENSATION_METHOD, DAY, EARTH_RATE
 from ngfmu.models.reference import great_circle_angle
+from ngfmu.plots.sphere import ARCSEC, OrthographicView, angle_unit, draw_graticule, sphere_point
 from ngfmu.run.driver import FmuInstance
+from ngfmu.run.outputs import output_dir
 
 __all__ = ["FIGURES", "REGIME_CASES", "FigureSpec", "reproduce"]
 
@@ -114,57 +116,6 @@ def _zero_coefficients(**values: float) -> dict[str, float]:
 # ---------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _View:
-    """Orthographic view centred on the unit vector ``centre``: x along increasing sigma
-    (east), y towards the north celestial pole, depth along ``centre``."""
-
-    centre: np.ndarray
-
-    @property
-    def east(self) -> np.ndarray:
-        e = np.cross([0.0, 0.0, 1.0], self.centre)
-        return e / np.linalg.norm(e)
-
-    @property
-    def north(self) -> np.ndarray:
-        return np.cross(self.centre, self.east)
-
-    def project(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y, visible) of the points k (n, 3)."""
-        return k @ self.east, k @ self.north, k @ self.centre >= 0.0
-
-
-def _sphere_point(rho: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    return np.stack([np.sin(rho) * np.cos(sigma), np.sin(rho) * np.sin(sigma), np.cos(rho)],
-                    axis=-1)
-
-
-def _draw_graticule(ax: plt.Axes, view: _View, sigma_centre: float) -> None:
-    ax.add_patch(plt.Circle((0, 0), 1.0, fill=False, color="0.5", lw=0.8))
-    t = np.linspace(0.0, np.pi, 361)
-    for sig_deg in range(0, 360, 30):
-        x, y, vis = view.project(_sphere_point(t, np.full_like(t, math.radians(sig_deg))))
-        ax.plot(np.where(vis, x, np.nan), np.where(vis, y, np.nan), color="0.8", lw=0.6,
-                zorder=1)
-    s = np.linspace(0.0, 2 * np.pi, 721)
-    for rho_deg in range(10, 180, 10):
-        x, y, vis = view.project(_sphere_point(np.full_like(s, math.radians(rho_deg)), s))
-        ax.plot(np.where(vis, x, np.nan), np.where(vis, y, np.nan), color="0.8", lw=0.6,
-                zorder=1)
-        # label the parallel where it crosses the central meridian
-        xl, yl, vl = view.project(_sphere_point(np.array([math.radians(rho_deg)]),
-                                                np.array([sigma_centre])))
-        if vl[0]:
-            ax.text(xl[0], yl[0], f"ρ={rho_deg}°", fontsize=6, color="0.45",
-                    ha="left", va="bottom", zorder=1, clip_on=True)
-    xp, yp, vp = view.project(np.array([[0.0, 0.0, 1.0]]))
-    if vp[0]:
-        ax.plot(xp, yp, marker="+", color="0.3", ms=8)
-        ax.text(xp[0], yp[0], " N pole (ξ3)", fontsize=7, color="0.3", va="bottom",
-                clip_on=True)
-
-
 def _arrows(ax: plt.Axes, x: np.ndarray, y: np.ndarray, colour: str, count: int = 4) -> None:
     n = len(x)
     for j in range(1, count + 1):
@@ -201,9 +152,9 @@ def _plot_tracks(path: Path, title: str, tracks: Sequence[_Track], start: np.nda
     panels = 3 if extra else 2
     fig, axes = plt.subplots(1, panels, figsize=(6.2 * panels, 6.0))
     ortho, flat = axes[0], axes[1]
-    view = _View(start)
+    view = OrthographicView(start)
     sigma_d = math.atan2(start[1], start[0])
-    _draw_graticule(ortho, view, sigma_d)
+    draw_graticule(ortho, view, sigma_d)
     xs, ys = [], []
     for i, tr in enumerate(tracks):
         colour = TRACK_COLOURS[i % len(TRACK_COLOURS)]
@@ -241,11 +192,13 @@ def _plot_tracks(path: Path, title: str, tracks: Sequence[_Track], start: np.nda
     if extra:
         ylabel, days, curves = extra
         err = axes[2]
+        unit = angle_unit(max(float(np.max(values)) for _, values in curves))
+        floor = 1e-3 * unit.factor / ARCSEC.factor  # a milli-arcsecond: zero on a log scale
         for i, (label, values) in enumerate(curves):
-            err.semilogy(days, np.maximum(values, 1e-3), color=TRACK_COLOURS[(i + 1) % 4],
-                         lw=1.2, label=label)
+            err.semilogy(days, np.maximum(values * unit.factor, floor),
+                         color=TRACK_COLOURS[(i + 1) % 4], lw=1.2, label=label)
         err.set_xlabel("time (days)")
-        err.set_ylabel(ylabel)
+        err.set_ylabel(f"{ylabel} ({unit.symbol})")
         err.set_title("Error of each approximation against the full model", fontsize=10)
         err.grid(True, which="both", alpha=0.4)
         err.legend(fontsize=8)
@@ -281,7 +234,7 @@ def _figure_1_to_4(drift: FmuInstance, spec: FigureSpec, out_dir: Path) -> Path:
                                     rho0=RHO_D, sigma0=0.0)
         r = _run_drift(drift, params, FIGURE_DAYS, FIGURE_STEP)
         tracks.append(_Track(f"φ = {lat:+.0f}°", _axis(r), r["rho"], r["sigma"]))
-    start = _sphere_point(np.array(RHO_D), np.array(0.0))
+    start = sphere_point(np.array(RHO_D), np.array(0.0))
     title = (f"Fig. {spec.number}: {spec.coefficient} = 0.1 (others 0), start D: ρ = 50°, "
              f"σ0 = 0, {FIGURE_DAYS:g} days (NGDrift)\n{spec.character}")
     return _plot_tracks(out_dir / f"fig{spec.number}.png", title, tracks, start)
@@ -292,7 +245,7 @@ def _figure_5(drift: FmuInstance, compensator: FmuInstance, out_dir: Path,
     """Figure 5; returns the max great-circle error (rad) of methods 0-4 over 3 days."""
     full = _run_drift(drift, FIG5_PARAMETERS, FIG5_DAYS, FIGURE_STEP)
     k_true = _axis(full)
-    tracks = [_Track("1: full model (NGDrift)", k_true, full["rho"], full["sigma"])]
+    tracks = [_Track("full model (NGDrift)", k_true, full["rho"], full["sigma"])]
     errors: dict[int, float] = {}
     curves = []
     for method in range(len(COMPENSATION_METHOD.items)):
@@ -302,15 +255,14 @@ def _figure_5(drift: FmuInstance, compensator: FmuInstance, out_dir: Path,
         errors[method] = float(np.max(err))
         if method in METHOD_LABELS:
             style = {1: "--", 2: "-", 3: ":"}[method]
-            tracks.append(_Track(f"{method + 1}: {METHOD_LABELS[method]}", k_hat, r["rho_hat"],
-                                 r["sigma_hat"], style))
-            curves.append((METHOD_LABELS[method], np.degrees(err) * 60.0))
-    start = _sphere_point(np.array(FIG5_PARAMETERS["rho0"]), np.array(0.0))
+            label = f"method {method}: {METHOD_LABELS[method]}"
+            tracks.append(_Track(label, k_hat, r["rho_hat"], r["sigma_hat"], style))
+            curves.append((label, err))
+    start = sphere_point(np.array(FIG5_PARAMETERS["rho0"]), np.array(0.0))
     title = ("Fig. 5: m11 = m12 = m21 = m22 = 0.1, φ = 30°, ρ0 = 30°, σ0 = 0, 3 days: "
              "full model (NGDrift) and NGCompensator methods 1, 2, 3")
     _plot_tracks(out_dir / "fig5.png", title, tracks, start,
-                 extra=("great-circle error vs NGDrift (arc-minutes)", full["time"] / DAY,
-                        curves))
+                 extra=("great-circle error vs NGDrift", full["time"] / DAY, curves))
     return errors
 
 
@@ -414,9 +366,11 @@ def _report(out_dir: Path, regimes: list[dict[str, float]], equator: dict[str, f
     lines += [
         "## Figure 5: all four coefficients = 0.1, φ = 30°, ρ0 = 30°, 3 days",
         "",
-        "Trajectory 1: full model (NGDrift); 2: first approximation (method 1); 3: improved "
-        "first approximation (method 2, the paper's algorithm); added: the second "
-        "approximation (method 3). Right panel: error of each against NGDrift.",
+        "The full model (NGDrift, the paper's trajectory 1) and NGCompensator's methods, "
+        "numbered as its `method` parameter here, in the figure and in the tables below: "
+        "method 1, the first approximation (the paper's trajectory 2); method 2, the "
+        "improved first approximation (the paper's algorithm, its trajectory 3); added: "
+        "method 3, the second approximation. Right panel: error of each against NGDrift.",
         "",
         "![Fig. 5](fig5.png)",
         "",
@@ -508,8 +462,8 @@ def reproduce(fmu_dir: str | Path, out_dir: str | Path) -> Path:
 
     ``fmu_dir`` holds NGDrift.fmu and NGCompensator.fmu.
     """
-    fmu_dir, out_dir = Path(fmu_dir), Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu_dir = Path(fmu_dir)
+    out_dir = output_dir(out_dir)
     with FmuInstance(fmu_dir / "NGDrift.fmu") as drift, \
             FmuInstance(fmu_dir / "NGCompensator.fmu") as compensator:
         for spec in FIGURES:

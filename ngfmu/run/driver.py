@@ -11,7 +11,7 @@ import itertools
 import math
 import shutil
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +30,13 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from ngfmu.run.simulation import check_parameters, model_spec
+from ngfmu.run.stream import CHUNK_ROWS
+
+
+def sample_count(duration: float, interval: float) -> int:
+    """Steps of ``interval`` (s) that cover ``duration`` (s); the last one may be shorter."""
+    return max(1, math.ceil(duration / interval - 1e-9))
+
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
@@ -67,8 +74,10 @@ class FmuInstance:
     """One instance of an ngfmu FMU, driven step by step; use as a context manager."""
 
     def __init__(self, fmu: str | Path, *, instance_name: str = "ngfmu",
-                 logging_on: bool = False) -> None:
-        self.spec = model_spec(fmu)
+                 logging_on: bool = False, option: str | None = None) -> None:
+        """Extract and instantiate ``fmu``; ``option`` names the command-line option that
+        gave it, for the message when it is not an FMU of ngfmu."""
+        self.spec = model_spec(fmu, option)
         self.log: list[LogRecord] = []
         self._key = next(_next_key)
         _LOGS[self._key] = self.log
@@ -103,17 +112,28 @@ class FmuInstance:
             start_time: float = 0.0, tolerance: float | None = None) -> np.ndarray:
         """Reset (when used before), set ``parameters``, run and sample the outputs.
 
-        Samples at start_time + i * output_interval (the last one at stop_time);
-        returns a structured array with ``time`` and each output.
+        Samples at start_time + i * output_interval, the last one at stop_time (a shorter
+        last step when the interval does not divide the run); returns a structured array
+        with ``time`` (s) and each output. :meth:`chunks` gives the same rows piecewise.
+        """
+        return np.concatenate(list(self.chunks(
+            parameters, stop_time=stop_time, output_interval=output_interval,
+            outputs=outputs, start_time=start_time, tolerance=tolerance)))
+
+    def chunks(self, parameters: Mapping[str, float] | None = None, *, stop_time: float,
+               output_interval: float, outputs: Sequence[str] | None = None,
+               start_time: float = 0.0, tolerance: float | None = None,
+               chunk_rows: int = CHUNK_ROWS) -> Iterator[np.ndarray]:
+        """The rows of :meth:`run`, as structured arrays of at most ``chunk_rows`` rows.
+
+        Memory stays bounded by one chunk whatever the run length.
         """
         values = check_parameters(self.spec, parameters or {})
         if outputs is None:
             outputs = [v.name for v in self.spec.variables if v.causality == "output"]
         if not (math.isfinite(output_interval) and output_interval > 0):
             raise ValueError(f"output_interval = {output_interval} s must be finite and > 0")
-        n_steps = max(1, math.ceil((stop_time - start_time) / output_interval - 1e-9))
-        times = start_time + output_interval * np.arange(n_steps + 1, dtype=float)
-        times[-1] = stop_time
+        n_steps = sample_count(stop_time - start_time, output_interval)
         if not self._fresh:
             self.slave.reset()
         self._fresh = False
@@ -125,29 +145,32 @@ class FmuInstance:
         other_names = [n for n in outputs if n not in real_names]
         real_vrs = self.value_references(real_names)
         other_vrs = self.value_references(other_names)
-        reals = np.empty((len(times), len(real_names)))
-        others = np.empty((len(times), len(other_names)), dtype=np.int64)
-
-        def sample(i: int) -> None:
-            if real_vrs:
-                reals[i] = self.slave.getReal(real_vrs)
-            if other_vrs:
-                others[i] = self.slave.getInteger(other_vrs)
-
-        sample(0)
-        for i in range(1, len(times)):
-            self.slave.doStep(times[i - 1], times[i] - times[i - 1])
-            sample(i)
         dtype = [("time", float)] + [(n, float if n in real_names else np.int64)
                                      for n in outputs]
-        result = np.empty(len(times), dtype=dtype)
-        result["time"] = times
-        for j, name in enumerate(real_names):
-            result[name] = reals[:, j]
-        for j, name in enumerate(other_names):
-            result[name] = others[:, j]
+        previous = start_time
+        for first in range(0, n_steps + 1, chunk_rows):
+            times = start_time + output_interval * np.arange(
+                first, min(first + chunk_rows, n_steps + 1), dtype=float)
+            if first + len(times) == n_steps + 1:
+                times[-1] = stop_time
+            reals = np.empty((len(times), len(real_names)))
+            others = np.empty((len(times), len(other_names)), dtype=np.int64)
+            for i, t in enumerate(times):
+                if first + i > 0:
+                    self.slave.doStep(previous, t - previous)
+                previous = t
+                if real_vrs:
+                    reals[i] = self.slave.getReal(real_vrs)
+                if other_vrs:
+                    others[i] = self.slave.getInteger(other_vrs)
+            chunk = np.empty(len(times), dtype=dtype)
+            chunk["time"] = times
+            for j, name in enumerate(real_names):
+                chunk[name] = reals[:, j]
+            for j, name in enumerate(other_names):
+                chunk[name] = others[:, j]
+            yield chunk
         self.slave.terminate()
-        return result
 
     def close(self) -> None:
         """Free the instance and delete the extracted files."""

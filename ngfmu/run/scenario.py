@@ -19,9 +19,14 @@ Tables and keys (every key is optional; the default is given in brackets)::
     [run]
     days = 3.0      # [3.0]   simulated time, > 0
     step_s = 600.0  # [600.0] communication step in seconds, > 0 and at most the run length;
-                    #         it need not divide the run: the run ends at the first
-                    #         communication point at or after `days`
+                    #         it need not divide the run: the last step is then shorter
+                    #         and the run ends exactly at `days`
     engine = "ssp"  # ["ssp"] one of ssp | container | driver (see ngfmu.run.system)
+
+An empty file (no table at all) is refused: it is nearly always the wrong file. A file
+without ``[gyro]``, ``[site]`` or ``[axis]``, or without some of their keys, runs on the
+defaults above, and :attr:`Scenario.defaults` lists them (``ngfmu system`` prints them as
+one ``note:`` line) so that a forgotten table is seen.
 
 Unknown tables or keys, wrong types and out-of-range values raise :class:`ScenarioError`
 with a message naming the table and key, e.g. ``[site] latitude_deg = 95: must be in
@@ -31,7 +36,7 @@ with a message naming the table and key, e.g. ``[site] latitude_deg = 95: must b
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +79,9 @@ class Scenario:
     engine: str = "ssp"
     name: str = "scenario"
     """The file stem of the scenario (used in plot titles)."""
+    defaults: tuple[str, ...] = field(default=(), compare=False)
+    """The physical keys the file left out, with the default used (``[site] latitude_deg
+    = 45``); ``[compensator]`` and ``[run]`` defaults are not listed."""
 
     @property
     def stop_time(self) -> float:
@@ -82,13 +90,26 @@ class Scenario:
 
     @property
     def n_steps(self) -> int:
-        """Number of communication steps: the last point is the first at or after stop_time."""
+        """Number of communication steps; the last one is shorter when step_s does not
+        divide the run."""
         return max(1, math.ceil(self.stop_time / self.step_s - 1e-9))
+
+    def time_points(self, first: int = 0, stop: int | None = None) -> list[float]:
+        """The communication points ``first`` .. ``stop - 1`` (s): i * step_s, and
+        stop_time for the last one, i = n_steps."""
+        stop = self.n_steps + 1 if stop is None else min(stop, self.n_steps + 1)
+        return [i * self.step_s if i < self.n_steps else self.stop_time
+                for i in range(first, stop)]
 
     @property
     def times(self) -> list[float]:
-        """The communication points i * step_s, i = 0 .. n_steps, in seconds."""
-        return [i * self.step_s for i in range(self.n_steps + 1)]
+        """All the communication points (s), from 0 to exactly stop_time."""
+        return self.time_points()
+
+    @property
+    def last_step_s(self) -> float:
+        """The length of the last step (s): step_s, or the remainder of the run."""
+        return self.stop_time - (self.n_steps - 1) * self.step_s
 
     @property
     def method_value(self) -> int:
@@ -151,6 +172,23 @@ OTHER_TABLES = ("montecarlo",)
 """Tables that other readers check (ngfmu.run.montecarlo); a single run ignores them."""
 
 
+_LISTED_DEFAULTS = ("gyro", "site", "axis")
+"""Tables whose missing keys :attr:`Scenario.defaults` lists."""
+
+
+def _defaults_used(data: dict[str, Any], scenario: Scenario) -> tuple[str, ...]:
+    values = {"gyro": scenario.gyro,
+              "site": {"latitude_deg": scenario.latitude_deg},
+              "axis": {"rho0_deg": scenario.rho0_deg, "sigma0_deg": scenario.sigma0_deg}}
+    used = []
+    for table in _LISTED_DEFAULTS:
+        missing = [k for k in _SCHEMA[table] if k not in data.get(table, {})]
+        if missing:
+            used.append(f"[{table}] " + ", ".join(f"{k} = {values[table][k]:g}"
+                                                 for k in missing))
+    return tuple(used)
+
+
 def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
     """Check the tables of a parsed TOML document and build the :class:`Scenario`."""
     for table, content in data.items():
@@ -178,7 +216,7 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario
     if step_s > days * DAY:
         raise ScenarioError(f"[run] step_s = {step_s:g}: must be at most the run length "
                             f"days * 86400 = {days * DAY:g} s")
-    return Scenario(
+    scenario = Scenario(
         gyro=gyro, compensator=compensator,
         method=_choice("compensator", "method", get("compensator", "method", "second"), METHODS),
         latitude_deg=_in_range("site", "latitude_deg", get("site", "latitude_deg", 45.0), -90, 90),
@@ -188,6 +226,7 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario
         engine=_choice("run", "engine", get("run", "engine", "ssp"), ENGINES),
         name=name,
     )
+    return replace(scenario, defaults=_defaults_used(data, scenario))
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -203,5 +242,12 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and check the TOML scenario at ``path``; raises :class:`ScenarioError`."""
-    return scenario_from_dict(read_toml(path), name=Path(path).stem)
+    """Read and check the TOML scenario at ``path``; raises :class:`ScenarioError`.
+
+    An empty file (no table) is refused.
+    """
+    data = read_toml(path)
+    if not data:
+        raise ScenarioError(f"{path}: the scenario is empty; give at least [gyro] (the "
+                            "true drift coefficients) and [site] (see examples/)")
+    return scenario_from_dict(data, name=Path(path).stem)

@@ -3,27 +3,64 @@
 from __future__ import annotations
 
 import math
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import fmpy
+import fmpy.model_description
 import numpy as np
 
 from ngfmu.errors import UserError
 from ngfmu.fmu.variables import DAY, MODELS, ModelSpec
+from ngfmu.run import stream
 
 
 class ParameterError(UserError, ValueError):
     """A parameter name or value that the FMU would reject."""
 
 
-def model_spec(fmu: str | Path) -> ModelSpec:
-    """The :class:`ModelSpec` of an FMU file built by this project."""
-    description = fmpy.read_model_description(str(fmu))
-    spec = MODELS.get(description.coSimulation.modelIdentifier)
+class NotAnFmuError(UserError, ValueError):
+    """A file that is not an FMU (not a zip archive, or no readable modelDescription.xml)."""
+
+
+def read_description(fmu: str | Path, option: str | None = None,
+                     ) -> fmpy.model_description.ModelDescription:
+    """The model description of the FMU file ``fmu`` (given with ``option``, if any).
+
+    Raises :class:`NotAnFmuError` naming the option and the file when it is missing, not
+    a zip archive, or holds no valid modelDescription.xml.
+    """
+    path = Path(fmu)
+    option = f"{option} " if option else ""
+    if not path.is_file():
+        raise NotAnFmuError(f"{option}{path}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise NotAnFmuError(f"{option}{path}: not an FMU (not a zip archive)")
+    try:
+        return fmpy.read_model_description(str(path), validate=False)
+    except Exception as error:  # fmpy raises bare Exceptions for a bad or missing XML
+        raise NotAnFmuError(f"{option}{path}: not an FMU (no valid modelDescription.xml: "
+                            f"{str(error).splitlines()[0] if str(error) else error!r})"
+                            ) from error
+
+
+def model_spec(fmu: str | Path, option: str | None = None) -> ModelSpec:
+    """The :class:`ModelSpec` of an FMU file built by this project (see
+    :func:`read_description`)."""
+    description = read_description(fmu, option)
+    cosimulation = description.coSimulation
+    spec = MODELS.get(cosimulation.modelIdentifier) if cosimulation else None
     if spec is None or spec.guid != description.guid:
-        raise ParameterError(f"{fmu} is not an FMU of this version of ngfmu")
+        raise NotAnFmuError(f"{option + ' ' if option else ''}{fmu}: not an FMU of this "
+                            "version of ngfmu "
+                            "(rebuild it with 'ngfmu build')")
     return spec
+
+
+def csv_units(spec: ModelSpec) -> dict[str, str | None]:
+    """The unit of each variable of ``spec`` and of ``time`` (s), for CSV headers."""
+    return {"time": "s", **{v.name: v.unit for v in spec.variables}}
 
 
 def check_parameters(spec: ModelSpec, parameters: Mapping[str, float]) -> dict[str, float]:
@@ -74,11 +111,7 @@ def simulate(fmu: str | Path, parameters: Mapping[str, float] | None = None, *,
         validate=False)
 
 
-def write_csv(result: np.ndarray, path: str | Path) -> Path:
-    """Write a structured result array as CSV with a header of the field names."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    header = ",".join(result.dtype.names or ())
-    columns = np.column_stack([result[name] for name in result.dtype.names or ()])
-    np.savetxt(path, columns, delimiter=",", header=header, comments="", fmt="%.17g")
-    return path
+def write_csv(result: np.ndarray, path: str | Path, spec: ModelSpec | None = None) -> Path:
+    """Write a structured result array as CSV; headers carry the units of ``spec``'s
+    variables (``time_s``, ``rho_rad``; see :mod:`ngfmu.run.stream`)."""
+    return stream.write_csv(result, path, csv_units(spec) if spec else {"time": "s"})

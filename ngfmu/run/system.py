@@ -1,7 +1,8 @@
 """The gyro + compensator system: NGDrift's axis k feeds NGCompensator's k_meas.
 
-Three engines couple the two FMUs with a fixed communication step h (``[run] step_s``)
-at the points t_i = i h, i = 0 .. n (t_n the first point at or after the run length):
+Three engines couple the two FMUs with a communication step h (``[run] step_s``) at the
+points t_i = i h, i = 0 .. n - 1, and t_n = the run length exactly (a shorter last step
+when h does not divide the run):
 
 ``driver`` (:func:`run_driver`)
     Two :class:`ngfmu.run.driver.FmuInstance` objects stepped in lock-step in Python,
@@ -12,35 +13,45 @@ at the points t_i = i h, i = 0 .. n (t_n the first point at or after the run len
 ``ssp`` (:func:`write_ssp`, :func:`run_ssp`)
     ``fmpy.ssp.simulation.simulate_ssp``. Its master is Jacobi: in each step every
     component first sets its inputs from the connector values, steps, and reads its
-    outputs; the connections are applied only after all components have stepped. So
-    over [t_i, t_i+1] the compensator sees k(t_i) (one step of delay), and over the
-    first step it sees 0 (connector values start at 0.0, not at the start values; the
-    FMU maps a zero vector to residual 0). Its rows are labelled with the start of
-    the step but hold the values at the end of it, and there is no row for the start
-    time. This module therefore (a) relabels the rows t_i -> t_i+1, (b) prepends the
-    t_0 row read from freshly initialised FMUs, (c) recomputes the residual from the
-    row's own k and k_hat (both at t_i: k_hat does not depend on the inputs). The
-    FMU's own residual in that row would be angle(k(t_i-1), k_hat(t_i)).
-    fmpy also ignores the ``ParameterBindings`` of the SSD (it parses them but only
-    applies a ``parameter_set`` passed to ``simulate_ssp``), so :func:`run_ssp`
-    reads the bindings back from the .ssp and passes them as that parameter set
-    (names prefixed with the component name, as fmpy expects).
+    outputs; the connections are applied only after all components have stepped. So over
+    [t_i, t_i+1] the compensator sees k(t_i) (one step of delay), and over the first
+    step it sees 0 (connector values start at 0.0, not at the start values; the FMU maps
+    a zero vector to residual 0). fmpy's master has no shorter last step, so its
+    component steps are clipped to end at the run length. Its rows are labelled with the
+    start of the step but hold the values at the end of it, and there is no row for the
+    start time. This module therefore (a) relabels the rows t_i -> t_i+1, (b) prepends
+    the t_0 row read from freshly initialised FMUs, (c) recomputes the residual from the
+    row's own k and k_hat (both at t_i: k_hat does not depend on the inputs). The FMU's
+    own residual in that row would be angle(k(t_i-1), k_hat(t_i)). fmpy also ignores the
+    ``ParameterBindings`` of the SSD (it parses them but only applies a
+    ``parameter_set`` passed to ``simulate_ssp``), so :func:`run_ssp` reads the bindings
+    back from the .ssp and passes them as that parameter set (names prefixed with the
+    component name, as fmpy expects).
 
 ``container`` (:func:`build_container`, :func:`run_container`)
     ``dist/NGSystem.fmu`` made by fmu-manipulation-toolbox's ``fmucontainer`` in
     *sequential* mode with NGDrift listed first: the embedded FMUs step one after the
     other, each with the outputs just computed by the previous ones (Gauss-Seidel, as
     the driver), so no delay. (The toolbox's default, non-sequential mode would step
-    both with the previous step's outputs: a one-step delay as in the SSP master.)
-    It is run with ``fmpy.simulate_fmu``; the residual is recomputed from k and k_hat
-    all the same. Container variables: parameters ``NGDrift.<p>`` and
-    ``NGCompensator.<p>`` (``NGCompensator.method`` is an Integer 0..4), outputs
-    ``NGDrift.<output>`` and ``NGCompensator.<output>`` for every output of each FMU.
+    both with the previous step's outputs: a one-step delay as in the SSP master.) It is
+    run with ``fmpy.simulate_fmu``; the residual is recomputed from k and k_hat all the
+    same. The container steps its FMUs with a fixed internal step, which must divide
+    every communication step: h, or (with a shorter last step) the largest common
+    divisor of h and the last step in whole milliseconds. Container variables:
+    parameters ``NGDrift.<p>`` and ``NGCompensator.<p>`` (``NGCompensator.method`` is an
+    Integer 0..4), outputs ``NGDrift.<output>`` and ``NGCompensator.<output>`` for every
+    output of each FMU.
 
 Every engine returns the same structured array (:data:`COLUMNS`): ``time`` (s), ``k_x``,
 ``k_y``, ``k_z`` (NGDrift's axis), ``k_hat_x``, ``k_hat_y``, ``k_hat_z``
 (NGCompensator's prediction) and ``residual`` (rad): the great-circle angle between the
 k and the k_hat of the same row, i.e. at the same instant t_i whatever the engine.
+
+Memory: the driver streams (:func:`driver_chunks`: one chunk of rows at a time, written
+to results.csv as it comes, a decimated copy kept for the plots), so its memory does not
+grow with the run. fmpy keeps every step of the ssp and container engines in memory
+(about 0.8 kB a step, measured), so those refuse runs of more than
+:data:`IN_MEMORY_STEPS` steps with a message that names the engine.
 """
 
 from __future__ import annotations
@@ -49,11 +60,11 @@ import argparse
 import math
 import sys
 import tempfile
-import time as _time
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -73,14 +84,23 @@ from ngfmu.fmu.variables import (
 from ngfmu.models.reference import great_circle_angle
 from ngfmu.plots.figures import plot_system_axes, plot_system_residual
 from ngfmu.run.driver import FmuInstance
+from ngfmu.run.outputs import output_dir
 from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario
-from ngfmu.run.simulation import write_csv
+from ngfmu.run.stream import CHUNK_ROWS, CsvWriter, Decimator, Progress
+
+__all__ = ["COLUMNS", "IN_MEMORY_STEPS", "UNITS", "Progress", "run_driver", "run_engine",
+           "run_scenario"]
 
 COLUMNS: tuple[str, ...] = ("time", "k_x", "k_y", "k_z", "k_hat_x", "k_hat_y", "k_hat_z",
                             "residual")
 """The columns of every engine's result (SI units: s, unit vectors, rad)."""
 
-"""The connections NGDrift.k_<a> -> NGCompensator.k_meas_<a>."""
+UNITS: dict[str, str] = {"time": "s", "residual": "rad"}
+"""The units of :data:`COLUMNS` (the others are dimensionless); results.csv headers carry
+them (``time_s``, ``residual_rad``)."""
+
+IN_MEMORY_STEPS = 250_000
+"""The most steps the ssp and container engines run (fmpy keeps them all in memory)."""
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -100,69 +120,50 @@ def _result(times: np.ndarray, k: np.ndarray, k_hat: np.ndarray) -> np.ndarray:
     return result
 
 
-class Progress:
-    """A one-line progress report on stderr, refreshed at most every half second."""
-
-    def __init__(self, label: str, total: float, enabled: bool = True) -> None:
-        self.label = label
-        self.total = total
-        self.enabled = enabled
-        self._last = 0.0
-        self._shown = False
-
-    def update(self, t: float) -> None:
-        """Report that the run has reached time ``t`` (s)."""
-        now = _time.monotonic()
-        if not self.enabled or now - self._last < 0.5:
-            return
-        self._last = now
-        self._shown = True
-        print(f"\r{self.label}: t = {t / DAY:8.3f} d of {self.total / DAY:g} d "
-              f"({100 * t / self.total:5.1f} %)", end="", file=sys.stderr, flush=True)
-
-    def done(self) -> None:
-        """Finish the line (only if something was shown)."""
-        if self.enabled and self._shown:
-            print(f"\r{self.label}: t = {self.total / DAY:8.3f} d of {self.total / DAY:g} d "
-                  "(100.0 %)", file=sys.stderr, flush=True)
-
-
 # --------------------------------------------------------------------------- driver
 
 
 def run_driver(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
     """Couple the two FMUs in Python, Gauss-Seidel; exact at the communication points."""
+    return np.concatenate(list(driver_chunks(scenario, fmu_dir, progress)))
+
+
+def driver_chunks(scenario: Scenario, fmu_dir: str | Path, progress: bool = False,
+                  chunk_rows: int = CHUNK_ROWS) -> Iterator[np.ndarray]:
+    """The rows of :func:`run_driver`, at most ``chunk_rows`` at a time (bounded memory)."""
     fmu_dir = Path(fmu_dir)
-    times = np.asarray(scenario.times)
-    k = np.empty((len(times), 3))
-    k_hat = np.empty((len(times), 3))
-    report = Progress("driver", times[-1], progress)
+    stop = scenario.stop_time
+    report = Progress("driver", stop, progress)
     with FmuInstance(fmu_dir / "NGDrift.fmu", instance_name="NGDrift") as plant, \
             FmuInstance(fmu_dir / "NGCompensator.fmu", instance_name="NGCompensator") as comp:
         plant.set_parameters(scenario.drift_parameters())
         comp.set_parameters(scenario.compensator_parameters())
         for fmu in (plant, comp):
-            fmu.slave.setupExperiment(tolerance=None, startTime=0.0, stopTime=float(times[-1]))
+            fmu.slave.setupExperiment(tolerance=None, startTime=0.0, stopTime=stop)
             fmu.slave.enterInitializationMode()
             fmu.slave.exitInitializationMode()
         axis_vrs = plant.value_references(AXIS)
         meas_vrs = comp.value_references([m for _, m in LINKS])
         hat_vrs = comp.value_references(PREDICTION)
-        k[0] = plant.slave.getReal(axis_vrs)
-        comp.slave.setReal(meas_vrs, list(k[0]))
-        k_hat[0] = comp.slave.getReal(hat_vrs)
-        for i in range(1, len(times)):
-            h = times[i] - times[i - 1]
-            plant.slave.doStep(times[i - 1], h)
-            k[i] = plant.slave.getReal(axis_vrs)
-            comp.slave.setReal(meas_vrs, list(k[i]))
-            comp.slave.doStep(times[i - 1], h)
-            k_hat[i] = comp.slave.getReal(hat_vrs)
-            report.update(times[i])
+        previous = 0.0
+        for first in range(0, scenario.n_steps + 1, chunk_rows):
+            times = np.asarray(scenario.time_points(first, first + chunk_rows))
+            k = np.empty((len(times), 3))
+            k_hat = np.empty((len(times), 3))
+            for i, t in enumerate(times):
+                if first + i > 0:
+                    plant.slave.doStep(previous, t - previous)
+                k[i] = plant.slave.getReal(axis_vrs)
+                comp.slave.setReal(meas_vrs, list(k[i]))
+                if first + i > 0:
+                    comp.slave.doStep(previous, t - previous)
+                k_hat[i] = comp.slave.getReal(hat_vrs)
+                previous = t
+            report.update(float(times[-1]))
+            yield _result(times, k, k_hat)
         for fmu in (plant, comp):
             fmu.slave.terminate()
     report.done()
-    return _result(times, k, k_hat)
 
 
 # --------------------------------------------------------------------------- SSP
@@ -257,15 +258,17 @@ def ssp_parameter_set(ssp: str | Path) -> object:
 
 
 @contextmanager
-def _counting_steps(callback: Callable[[float], None]) -> Iterator[None]:
-    """Call ``callback(t_end)`` after each component step of fmpy's SSP master."""
+def _ssp_steps(callback: Callable[[float], None], stop_time: float) -> Iterator[None]:
+    """Clip each component step of fmpy's SSP master to end at ``stop_time`` (s), and
+    call ``callback(t_end)`` after it."""
     import fmpy.ssp.simulation as ssp_simulation
 
     original = ssp_simulation.do_step
 
     def do_step(component: object, time: float, step_size: float) -> None:
-        original(component, time, step_size)
-        callback(time + step_size)
+        step = min(step_size, stop_time - time)
+        original(component, time, step)
+        callback(time + step)
 
     ssp_simulation.do_step = do_step
     try:
@@ -282,11 +285,12 @@ def run_ssp(scenario: Scenario, fmu_dir: str | Path, ssp: str | Path | None = No
     """
     from fmpy.ssp.simulation import simulate_ssp
 
+    check_engine(scenario)
     times = np.asarray(scenario.times)
     with tempfile.TemporaryDirectory(prefix="ngfmu-ssp-") as tmp:
         path = write_ssp(scenario, fmu_dir, ssp or Path(tmp) / "NGSystem.ssp")
         report = Progress("ssp", times[-1], progress)
-        with _counting_steps(report.update):
+        with _ssp_steps(report.update, float(times[-1])):
             rows = simulate_ssp(str(path), start_time=0.0, stop_time=float(times[-1]),
                                 step_size=scenario.step_s, parameter_set=ssp_parameter_set(path))
         report.done()
@@ -303,12 +307,36 @@ def run_ssp(scenario: Scenario, fmu_dir: str | Path, ssp: str | Path | None = No
 
 
 def _one_step(scenario: Scenario) -> Scenario:
-    from dataclasses import replace
-
     return replace(scenario, days=scenario.step_s / DAY)
 
 
 # --------------------------------------------------------------------------- container
+
+CONTAINER_SUBSTEPS = 10_000
+"""The most internal container steps per communication step (see :func:`container_step`)."""
+
+
+def container_step(scenario: Scenario) -> float:
+    """The container's internal step (s): step_s, or, when the last step is shorter, the
+    largest common divisor of both in whole milliseconds.
+
+    Raises :class:`ScenarioError` (naming the engine) when there is none, or it would
+    take more than :data:`CONTAINER_SUBSTEPS` internal steps per communication step.
+    """
+    step, last = scenario.step_s, scenario.last_step_s
+    if abs(last - step) <= 1e-9 * step:
+        return step
+    step_ms, last_ms = round(step * 1000), round(last * 1000)
+    exact = abs(step_ms - step * 1000) < 1e-6 and abs(last_ms - last * 1000) < 1e-6
+    divisor = math.gcd(step_ms, last_ms) / 1000 if exact and last_ms > 0 else 0.0
+    if divisor <= 0 or step / divisor > CONTAINER_SUBSTEPS:
+        raise ScenarioError(
+            f"[run] step_s = {step:g} does not divide the run (days * 86400 = "
+            f"{scenario.stop_time:g} s, last step {last:g} s) and engine = 'container' "
+            "steps NGSystem.fmu at a fixed step that must divide both; choose a step_s "
+            "that divides the run, or engine = 'driver' or 'ssp'")
+    return divisor
+
 
 
 def container_start_values(scenario: Scenario) -> dict[str, float]:
@@ -323,10 +351,11 @@ def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path
     """Run the container FMU with fmpy (building it into a temp dir if ``container`` is None)."""
     import fmpy
 
+    internal_step = container_step(scenario)
     times = np.asarray(scenario.times)
     with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
         if container is None:
-            container = build_container(fmu_dir, Path(tmp) / "NGSystem.fmu", scenario.step_s)
+            container = build_container(fmu_dir, Path(tmp) / "NGSystem.fmu", internal_step)
         report = Progress("container", times[-1], progress)
 
         def step_finished(t: float, recorder: object) -> bool:
@@ -340,6 +369,7 @@ def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path
             step_finished=step_finished, validate=False)
         report.done()
     if len(rows) != len(times) or not np.allclose(rows["time"], times, rtol=0, atol=1e-6):
+        # not a user's mistake: fmpy and the container disagree on the grid
         raise RuntimeError(f"the container run gave {len(rows)} rows, expected {len(times)}")
     k = np.column_stack([rows[f"NGDrift.{n}"] for n in AXIS])
     k_hat = np.column_stack([rows[f"NGCompensator.{n}"] for n in PREDICTION])
@@ -349,27 +379,85 @@ def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path
 # --------------------------------------------------------------------------- scenario
 
 
+def check_engine(scenario: Scenario) -> None:
+    """Refuse, before it starts, a run that the scenario's engine cannot do.
+
+    The ssp and container engines keep every step in memory (fmpy): at most
+    :data:`IN_MEMORY_STEPS`; the container needs an internal step (:func:`container_step`).
+    """
+    if scenario.engine in ("ssp", "container") and scenario.n_steps > IN_MEMORY_STEPS:
+        raise ScenarioError(
+            f"[run] engine = {scenario.engine!r} keeps every step in memory (fmpy) and "
+            f"{scenario.days:g} days of {scenario.step_s:g} s steps are {scenario.n_steps} "
+            f"steps, more than {IN_MEMORY_STEPS}; use engine = 'driver' (it streams) or "
+            "a larger step_s")
+    if scenario.engine == "container":
+        container_step(scenario)
+
+
 def run_engine(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
-    """Run ``scenario`` with its engine."""
+    """Run ``scenario`` with its engine; the whole result in memory (see :func:`run_scenario`)."""
+    check_engine(scenario)
     engines = {"driver": run_driver, "ssp": run_ssp, "container": run_container}
     return engines[scenario.engine](scenario, fmu_dir, progress=progress)
+
+
+def result_chunks(scenario: Scenario, fmu_dir: str | Path,
+                  progress: bool = False) -> Iterator[np.ndarray]:
+    """The rows of ``scenario``'s run in chunks: streamed by the driver, cut from the
+    whole result by the other engines."""
+    if scenario.engine == "driver":
+        yield from driver_chunks(scenario, fmu_dir, progress)
+        return
+    result = run_engine(scenario, fmu_dir, progress)
+    for start in range(0, len(result), CHUNK_ROWS):
+        yield result[start : start + CHUNK_ROWS]
+
+
+def _title(scenario: Scenario) -> str:
+    gyro = ", ".join(f"{m} = {v:g}" for m, v in scenario.gyro.items())
+    if scenario.compensator == scenario.gyro:
+        estimates = "estimates = true"
+    else:
+        estimates = "estimates " + ", ".join(f"{v:g}" for v in scenario.compensator.values())
+    return (f"{scenario.name}: gyro {gyro}; {estimates}; method {scenario.method}\n"
+            f"φ = {scenario.latitude_deg:g}°, ρ0 = {scenario.rho0_deg:g}°, "  # noqa: RUF001
+            f"σ0 = {scenario.sigma0_deg:g}°; {scenario.days:g} d, "  # noqa: RUF001
+            f"step {scenario.step_s:g} s, "
+            f"engine {scenario.engine}")
+
+
+def run_and_write(scenario: Scenario, fmu_dir: str | Path, out_dir: str | Path,
+                  progress: bool = True) -> tuple[dict[str, Path], np.ndarray]:
+    """:func:`run_scenario`, also returning the last row of the result."""
+    check_engine(scenario)
+    out_dir = output_dir(out_dir)
+    shown = Decimator(scenario.n_steps + 1, key="residual")
+    with CsvWriter(out_dir / "results.csv", COLUMNS, UNITS) as csv:
+        for chunk in result_chunks(scenario, fmu_dir, progress):
+            csv.write(chunk)
+            shown.add(chunk)
+    kept = shown.result()
+    title = _title(scenario)
+    written = {
+        "csv": csv.path,
+        "axes": plot_system_axes(kept, out_dir / "axes.png", title),
+        "residual": plot_system_residual(kept, out_dir / "residual.png", title),
+    }
+    assert shown.last is not None
+    return written, shown.last[0]
 
 
 def run_scenario(scenario: Scenario, fmu_dir: str | Path, out_dir: str | Path,
                  progress: bool = True) -> dict[str, Path]:
     """Run ``scenario``; write out_dir/results.csv, axes.png and residual.png.
 
-    Returns the paths written, by kind ("csv", "axes", "residual").
+    results.csv is written as the rows come (headers with units: ``time_s``, ...,
+    ``residual_rad``); the plots show a decimated copy. Returns the paths written, by
+    kind ("csv", "axes", "residual"). A bad ``out_dir`` or a run the engine cannot do is
+    refused (:class:`ngfmu.errors.UserError`) before the run starts.
     """
-    out_dir = Path(out_dir)
-    result = run_engine(scenario, fmu_dir, progress=progress)
-    title = (f"{scenario.name}: method {scenario.method}, engine {scenario.engine}, "
-             f"{scenario.days:g} d, step {scenario.step_s:g} s")
-    return {
-        "csv": write_csv(result, out_dir / "results.csv"),
-        "axes": plot_system_axes(result, out_dir / "axes.png", title),
-        "residual": plot_system_residual(result, out_dir / "residual.png", title),
-    }
+    return run_and_write(scenario, fmu_dir, out_dir, progress)[0]
 
 
 # --------------------------------------------------------------------------- CLI
@@ -391,27 +479,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``ngfmu system``: 0 on success, 1 if the FMUs are missing, 2 on a bad scenario."""
-    from dataclasses import replace
-
     missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu")
                if not (args.dist / n).is_file()]
     if missing:
         print(f"error: {', '.join(missing)} not in {args.dist}; "
               "run 'ngfmu build' first", file=sys.stderr)
         return 1
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    scenario = load_scenario(args.scenario)
     if args.engine:
         scenario = replace(scenario, engine=args.engine)
-    written = run_scenario(scenario, args.dist, args.out,
-                           progress=not args.quiet)
-    final = np.genfromtxt(written["csv"], delimiter=",", names=True)[-1]
+    check_engine(scenario)
+    output_dir(args.out)
+    if scenario.defaults:
+        print(f"note: {args.scenario} leaves out {'; '.join(scenario.defaults)} (defaults)",
+              file=sys.stderr)
+    written, final = run_and_write(scenario, args.dist, args.out, progress=not args.quiet)
     print(f"{scenario.name}: engine {scenario.engine}, method {scenario.method}, "
-          f"{scenario.n_steps} steps of {scenario.step_s:g} s; final residual "
-          f"{final['residual'] * RAD_TO_ARCSEC:.6g} arcsec "
+          f"{scenario.n_steps} steps of {scenario.step_s:g} s to {scenario.days:g} d; "
+          f"final residual {final['residual'] * RAD_TO_ARCSEC:.6g} arcsec "
           f"({math.degrees(final['residual']):.3g} deg)")
     for path in written.values():
         print(f"wrote {path}")
