@@ -1,4 +1,4 @@
-"""The ngfmu command line: build, simulate, system, paper, montecarlo, bench, accuracy."""
+"""The ngfmu command line: build, simulate, system, paper, montecarlo, regress, bench, accuracy."""
 
 from __future__ import annotations
 
@@ -200,6 +200,13 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--out", type=Path, default=Path("out/paper"),
                    help="folder for fig1.png ... fig5.png and report.md")
     f.set_defaults(run=_paper)
+
+    from ngfmu.run import regress
+
+    g = commands.add_parser("regress", help="compare FMUs' outputs with references in the "
+                            "FMI cross-check layout (for CI), with a JUnit XML report")
+    regress.add_arguments(g)
+    g.set_defaults(run=regress.run)
 
     from ngfmu.run import montecarlo
 

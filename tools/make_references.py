@@ -5,6 +5,7 @@ Writes, for each model, into ``tests/references/<Model>/``:
 * ``<Model>_ref.csv``: time and every output (``%.17g``), as produced by
   ``fmpy.simulate_fmu`` with the settings of ``<Model>_ref.opt``;
 * ``<Model>_ref.opt``: ``StepSize``, ``StartTime``, ``StopTime``, ``RelTol``;
+* ``<Model>_start.opt``: the start values of the case (``name, value``), for ``ngfmu regress``;
 * ``NGCompensator_in.csv``: the compensator's inputs k_meas_x/y/z = NGDrift's k_x/y/z on
   the same grid (the reference of NGDrift above);
 * ``README.md``: the case and the checks.
@@ -81,6 +82,11 @@ def opt_text() -> str:
     """The ``_ref.opt`` file (FMI cross-check rules)."""
     return (f"StepSize, {STEP_SIZE!r}\nStartTime, {START_TIME!r}\nStopTime, {STOP_TIME!r}\n"
             f"RelTol, {REL_TOL!r}\n")
+
+
+def start_text(parameters: dict[str, float]) -> str:
+    """The ``_start.opt`` file: the start values of the case (read by ``ngfmu regress``)."""
+    return "".join(f"{name}, {value!r}\n" for name, value in parameters.items())
 
 
 def simulate(fmu: Path, parameters: dict[str, float],
@@ -201,6 +207,9 @@ NGCompensator gets the true coefficients as its estimates and the default `metho
 
 Settings (`<Model>_ref.opt`): StartTime {START_TIME!r} s, StopTime {STOP_TIME!r} s (3 days),
 StepSize {STEP_SIZE!r} s (73 rows), RelTol {REL_TOL!r} (passed to fmi2SetupExperiment).
+The start values above are also in `<Model>_start.opt` (`name, value` lines, as in
+`_ref.opt`; not part of the cross-check layout, which runs at the defaults), so that
+`ngfmu regress FMU --references tests/references` runs the case.
 
 ## How the references were made and checked
 
@@ -251,10 +260,12 @@ def main(argv: list[str] | None = None) -> int:
     files = {
         "NGDrift/NGDrift_ref.csv": csv_text(drift, ["time", *outputs("NGDrift")]),
         "NGDrift/NGDrift_ref.opt": opt_text(),
+        "NGDrift/NGDrift_start.opt": start_text(DRIFT_PARAMETERS),
         "NGCompensator/NGCompensator_ref.csv": csv_text(comp,
                                                         ["time", *outputs("NGCompensator")]),
         "NGCompensator/NGCompensator_ref.opt": opt_text(),
         "NGCompensator/NGCompensator_in.csv": csv_text(inputs, ["time", *INPUTS]),
+        "NGCompensator/NGCompensator_start.opt": start_text(COMPENSATOR_PARAMETERS),
         "README.md": readme_text(),
     }
     for name, text in files.items():
