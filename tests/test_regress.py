@@ -22,7 +22,8 @@ def _junit(path: Path) -> ET.Element:
         assert int(suite.get("tests")) == len(cases)
         assert int(suite.get("failures")) == sum(c.find("failure") is not None for c in cases)
         for case in cases:
-            assert case.get("classname") and case.get("name")
+            assert case.get("classname")
+            assert case.get("name")
     return root
 
 
@@ -32,10 +33,12 @@ def test_shipped_fmus_pass_against_the_shipped_references(fmu_dir, tmp_path, cap
                  "--references", str(REFERENCES), "--junit", str(report)])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "NGDrift: PASS: 8 of 8" in out and "NGCompensator: PASS: 9 of 9" in out
+    assert "NGDrift: PASS: 8 of 8" in out
+    assert "NGCompensator: PASS: 9 of 9" in out
     root = _junit(report)
     assert [s.get("name") for s in root.findall("testsuite")] == ["NGDrift", "NGCompensator"]
-    assert root.get("failures") == "0" and root.get("tests") == "17"
+    assert root.get("failures") == "0"
+    assert root.get("tests") == "17"
 
 
 def _copy_references(tmp_path: Path, model: str) -> Path:
@@ -108,7 +111,9 @@ def test_mistakes_are_one_line_and_exit_2(fmu_dir, tmp_path, capsys, files, argv
                  *argv])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and err[0].startswith("error: ") and expected in err[0], err
+    assert len(err) == 1, err
+    assert err[0].startswith("error: "), err
+    assert expected in err[0], err
 
 
 def test_a_file_that_is_not_an_fmu_is_one_line(tmp_path, capsys):

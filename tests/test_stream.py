@@ -28,13 +28,16 @@ def test_decimator_keeps_ends_and_extremes_within_its_bound(total, chunk):
     kept = decimator.result()
     assert len(kept) <= 3 * 500 + 3
     assert np.all(np.diff(kept["time"]) > 0)
-    assert kept["time"][0] == 0 and kept["time"][-1] == total - 1
-    assert rows["value"].max() in kept["value"] and rows["value"].min() in kept["value"]
+    assert kept["time"][0] == 0
+    assert kept["time"][-1] == total - 1
+    assert rows["value"].max() in kept["value"]
+    assert rows["value"].min() in kept["value"]
     # the envelope of every bucket survives: each bucket's extremes are kept
     stride = decimator.stride
     for b in range(0, total, stride * 37):
         bucket = rows["value"][b : b + stride]
-        assert bucket.max() in kept["value"] and bucket.min() in kept["value"]
+        assert bucket.max() in kept["value"]
+        assert bucket.min() in kept["value"]
     if total <= 500:
         np.testing.assert_array_equal(kept, rows)
 
@@ -47,13 +50,14 @@ def test_csv_writer_headers_carry_units_and_values_round_trip(tmp_path):
     assert (tmp_path / "x.csv").read_text().splitlines()[0] == "time_s,value_rad"
     back = np.genfromtxt(tmp_path / "x.csv", delimiter=",", names=True)
     np.testing.assert_array_equal(back["value_rad"], rows["value"])
-    assert column_name("mu", "1") == "mu" and column_name("rate", "rad/s") == "rate_rad_per_s"
+    assert column_name("mu", "1") == "mu"
+    assert column_name("rate", "rad/s") == "rate_rad_per_s"
 
 
 def test_angle_and_time_units_follow_the_data():
-    assert sphere.angle_unit(math.radians(1 / 3600)).symbol == "″"
-    assert sphere.angle_unit(math.radians(10 / 60)).symbol == "′"
-    assert sphere.angle_unit(math.radians(4.0)).symbol == "°"
+    assert sphere.angle_unit(math.radians(1 / 3600)).name == "arcsec"
+    assert sphere.angle_unit(math.radians(10 / 60)).name == "arcmin"
+    assert sphere.angle_unit(math.radians(4.0)).name == "deg"
     assert sphere.time_unit(DAY)[1] == "hours"
     assert sphere.time_unit(30 * DAY)[1] == "days"
     assert sphere.time_unit(36500 * DAY)[1] == "years"
@@ -80,5 +84,7 @@ def test_trajectory_plot_of_hard_tracks(tmp_path, case):
 def test_sigma_is_wrapped_with_breaks_at_the_seam():
     sigma = np.radians(np.array([170.0, 179.0, 181.0, 190.0, 539.0, 541.0]))
     x, y = sphere._break_wraps(np.degrees(sigma), np.arange(6.0))
-    assert np.nanmax(x) < 180 and np.nanmin(x) >= -180
-    assert np.isnan(x).sum() == 3 and np.isnan(y).sum() == 3  # 179|181, 190|539, 539|541
+    assert np.nanmax(x) < 180
+    assert np.nanmin(x) >= -180
+    assert np.isnan(x).sum() == 3
+    assert np.isnan(y).sum() == 3

@@ -224,7 +224,9 @@ def _one_line_error(capsys, argv: list[str], expected: str) -> None:
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2, err
-    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], err
+    assert len(lines) == 1, err
+    assert lines[0].startswith("error: "), err
+    assert expected in lines[0], err
 
 
 def test_system_command_refuses_before_running(fmu_dir, tmp_path, capsys):

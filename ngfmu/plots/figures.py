@@ -56,7 +56,7 @@ def plot_axis_trajectory(time: np.ndarray, k: np.ndarray, drift_angle: np.ndarra
     _time_series(ax, time, drift_angle, "C0", "angle from the initial axis")
     ax.set_title("Drift angle", fontsize=10)
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.93))  # room for the two-line title
     return _save(fig, path, 110)
 
 
@@ -70,7 +70,7 @@ def plot_system_axes(result: np.ndarray, path: str | Path, title: str) -> Path:
     draw_track_view(fig.add_subplot(1, 2, 1), tracks)
     draw_sigma_rho(fig, (1, 2, 2), tracks)
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.93))  # room for the two-line title
     return _save(fig, path, 110)
 
 

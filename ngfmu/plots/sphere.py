@@ -302,7 +302,7 @@ def draw_sigma_rho(fig: Figure, slot: tuple[int, int, int],
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}°"))
         pole = "north" if north else "south"
         ax.set_title(f"Around the {pole} pole: azimuth σ (angle), "
-                     f"{'ρ' if north else '180° − ρ'} (radius)", fontsize=10)
+                     f"{'ρ' if north else '180° − ρ'} (radius)", fontsize=10, pad=12)
         ax.legend(fontsize="small", loc="lower left", bbox_to_anchor=(0.95, 0.0))
         return ax
     ax = fig.add_subplot(*slot)
