@@ -4,9 +4,10 @@
  * Loads the linux64 binaries of NGDrift and NGCompensator with dlopen (RTLD_LOCAL: both
  * export the same fmi2* names), instantiates one instance of each in an opaque handle and
  * reuses them across samples and calls with fmi2Reset. For each sample: reset, set the
- * parameters, initialise, then step both in lock-step (Gauss-Seidel, as
- * ngfmu.system.run_driver: plant step t_i -> t_i+1, k(t_i+1) set as k_meas, compensator
- * step t_i -> t_i+1) and write the great-circle angle between k and k_hat,
+ * parameters, initialise, then step both in lock-step over the caller's
+ * communication points t_0 < ... < t_n (Gauss-Seidel, as ngfmu.system.run_driver: plant
+ * step t_i -> t_i+1, k(t_i+1) set as k_meas, compensator step t_i -> t_i+1; the steps need
+ * not be equal, so a run can end exactly at the requested time) and write the great-circle angle between k and k_hat,
  * atan2(|k x k_hat|, k . k_hat), at every output point into the caller's array.
  *
  * Every function returns 0 on success and nonzero on failure, with a message in the
@@ -88,8 +89,9 @@ NGB_EXPORT int ngb_open(const char *plant_binary, const char *plant_guid, const 
 NGB_EXPORT void ngb_close(NgbHandle *handle);
 NGB_EXPORT int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_estimate,
                        const int *method, const double *latitude, const double *rho0,
-                       const double *sigma0, double h, size_t n_steps, size_t output_every,
-                       double *residual, char *message, size_t message_size);
+                       const double *sigma0, const double *times, size_t n_steps,
+                       size_t output_every, double *residual, char *message,
+                       size_t message_size);
 
 static void report(char *message, size_t size, const char *format, ...) NGB_PRINTF(3, 4);
 
@@ -250,19 +252,26 @@ static double angle(const double a[3], const double b[3]) {
 
 int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_estimate,
             const int *method, const double *latitude, const double *rho0, const double *sigma0,
-            double h, size_t n_steps, size_t output_every, double *residual, char *message,
-            size_t message_size) {
+            const double *times, size_t n_steps, size_t output_every, double *residual,
+            char *message, size_t message_size) {
     if (!handle || !m_true || !m_estimate || !method || !latitude || !rho0 || !sigma0 ||
-        !residual) {
+        !times || !residual) {
         report(message, message_size, "ngb_run: a required argument is NULL");
         return 1;
     }
-    if (!(h > 0.0) || !isfinite(h) || n_steps == 0 || output_every == 0 ||
-        n_steps % output_every != 0) {
+    if (n_steps == 0 || output_every == 0 || n_steps % output_every != 0) {
         report(message, message_size,
-               "ngb_run: need h > 0 (got %g), n_steps > 0 (got %zu) and output_every > 0 "
-               "dividing n_steps (got %zu)", h, n_steps, output_every);
+               "ngb_run: need n_steps > 0 (got %zu) and output_every > 0 dividing n_steps "
+               "(got %zu)", n_steps, output_every);
         return 1;
+    }
+    for (size_t i = 1; i <= n_steps; i++) {
+        if (!isfinite(times[i - 1]) || !isfinite(times[i]) || !(times[i] > times[i - 1])) {
+            report(message, message_size,
+                   "ngb_run: times must be finite and increasing (times[%zu] = %g, "
+                   "times[%zu] = %g)", i - 1, times[i - 1], i, times[i]);
+            return 1;
+        }
     }
     const fmi2ValueReference *vr = handle->vr;
     const fmi2ValueReference plant_par[7] = {vr[VR_D_M11], vr[VR_D_M12], vr[VR_D_M21],
@@ -273,7 +282,7 @@ int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_e
                                             vr[VR_C_SIGMA0]};
     const fmi2ValueReference *axis = &vr[VR_D_KX], *meas = &vr[VR_C_KMX], *hat = &vr[VR_C_KHX];
     const size_t n_out = n_steps / output_every + 1;
-    const double stop_time = (double)n_steps * h;
+    const double start_time = times[0], stop_time = times[n_steps];
     Model *plant = &handle->plant, *comp = &handle->comp;
 
     for (size_t s = 0; s < n; s++) {
@@ -293,10 +302,10 @@ int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_e
               "fmi2SetReal (parameters)");
         CHECK(comp, comp->fmi.SetInteger(comp->component, &vr[VR_C_METHOD], 1, &method_value),
               "fmi2SetInteger (method)");
-        CHECK(plant, plant->fmi.SetupExperiment(plant->component, fmi2False, 0.0, 0.0, fmi2True,
-                                                stop_time), "fmi2SetupExperiment");
-        CHECK(comp, comp->fmi.SetupExperiment(comp->component, fmi2False, 0.0, 0.0, fmi2True,
-                                              stop_time), "fmi2SetupExperiment");
+        CHECK(plant, plant->fmi.SetupExperiment(plant->component, fmi2False, 0.0, start_time,
+                                                fmi2True, stop_time), "fmi2SetupExperiment");
+        CHECK(comp, comp->fmi.SetupExperiment(comp->component, fmi2False, 0.0, start_time,
+                                              fmi2True, stop_time), "fmi2SetupExperiment");
         CHECK(plant, plant->fmi.EnterInitializationMode(plant->component),
               "fmi2EnterInitializationMode");
         CHECK(plant, plant->fmi.ExitInitializationMode(plant->component),
@@ -309,7 +318,7 @@ int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_e
         CHECK(comp, comp->fmi.GetReal(comp->component, hat, 3, k_hat), "fmi2GetReal (k_hat)");
         row[0] = angle(k, k_hat);
         for (size_t i = 1; i <= n_steps; i++) {
-            double t = (double)(i - 1) * h;
+            double t = times[i - 1], h = times[i] - times[i - 1];
             CHECK(plant, plant->fmi.DoStep(plant->component, t, h, fmi2True), "fmi2DoStep");
             CHECK(plant, plant->fmi.GetReal(plant->component, axis, 3, k), "fmi2GetReal (k)");
             CHECK(comp, comp->fmi.SetReal(comp->component, meas, 3, k), "fmi2SetReal (k_meas)");

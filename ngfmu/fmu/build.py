@@ -4,6 +4,10 @@ Each FMU is the generic FMI layer (``fmu_src/fmi``), its model glue
 (``fmu_src/models/<Model>``), the math core it uses (``fmu_src/core``) and the
 variable table generated from :mod:`ngfmu.fmu.variables`. The FMI headers are the ones
 shipped with the installed fmpy package.
+
+Beside the FMUs goes ``ngfmu_batch.so``, the Monte Carlo batch runner
+(``fmu_src/batch/ngfmu_batch.c``, see :mod:`ngfmu.run.montecarlo`): built here, once, so
+that the machines that run the batches need no C compiler.
 """
 
 from __future__ import annotations
@@ -27,6 +31,9 @@ FMU_SRC = REPO_ROOT / "fmu_src"
 DEFAULT_DIST = REPO_ROOT / "dist"
 LAYER_SOURCE = "fmi/fmi2_cosim.c"
 GENERATED_TABLE = "model_variables.c"
+BATCH_RUNNER = "ngfmu_batch.so"
+"""The file name of the Monte Carlo batch runner (linux64 shared library) in the dist folder."""
+BATCH_SOURCE = FMU_SRC / "batch" / "ngfmu_batch.c"
 
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 
@@ -138,10 +145,24 @@ def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[
     return fmu
 
 
+def build_batch_runner(dist: Path = DEFAULT_DIST) -> Path:
+    """Compile the Monte Carlo batch runner into ``dist/ngfmu_batch.so``; its path."""
+    dist.mkdir(parents=True, exist_ok=True)
+    target = dist / BATCH_RUNNER
+    with tempfile.TemporaryDirectory(prefix="ngfmu-batch-") as tmp:
+        library = compile_shared_library(BATCH_SOURCE.parent, [BATCH_SOURCE.name],
+                                         Path(tmp) / BATCH_RUNNER, ["-ldl"])
+        partial = target.with_suffix(".so.part")
+        shutil.copyfile(library, partial)
+        partial.replace(target)
+    return target
+
+
 def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
               extra_flags: Sequence[str] = (), cross: bool = True) -> list[Path]:
-    """Build the FMUs named in ``models`` into ``dist``; by default all of them and the
-    container NGSystem.fmu that couples NGDrift and NGCompensator."""
+    """Build the FMUs named in ``models`` into ``dist``; by default all of them, the
+    container NGSystem.fmu that couples NGDrift and NGCompensator and the Monte Carlo batch
+    runner ngfmu_batch.so."""
     names = list(MODELS) if models is None else list(models)
     unknown = [name for name in names if name not in MODELS]
     if unknown:
@@ -149,6 +170,7 @@ def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
     built = [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
     if models is None and not extra_flags:
         built.append(build_container(dist, dist / "NGSystem.fmu"))
+        built.append(build_batch_runner(dist))
     return built
 
 
