@@ -19,25 +19,50 @@ Sampling of run ``i`` (0-based)::
     latitude   = latitude_deg + latitude_sigma_deg * z3,   rho0 = rho0_deg + rho0_sigma_deg * z4
     sigma0     = 360 * u  if sigma0_uniform  else sigma0_deg
 
-(the nominal miscalibration compensator - gyro of the scenario is kept; coefficients are
-clipped to [-1, 1], the latitude to [-90, 90], rho0 to [0, 180]). Every run draws from
-its own generator, ``SeedSequence(seed, spawn_key=(i,))``: run ``i`` gets the same
-inputs whatever the batch size, the batching order or the number of workers.
+(the nominal miscalibration compensator - gyro of the scenario is kept). Samples outside
+the valid ranges are clipped to them (coefficients to [-1, 1], the latitude to [-90, 90],
+rho0 to [0, 180]); every clipped input is counted, reported by the command and named in
+the ``clipped`` column of ``summary.csv``. Every run draws from its own generator,
+``SeedSequence(seed, spawn_key=(i,))``: run ``i`` gets the same inputs whatever the batch
+size, the batching order or the number of workers.
 
-The runs go to dask.distributed in batches of ``batch_size`` (a LocalCluster with one
-single-threaded worker process per core by default, or the scheduler at ADDRESS). Each
-worker process compiles (once, into a cache folder) and loads the C batch runner
-``fmu_src/batch/ngfmu_batch.c``, which dlopens the two FMU binaries and reuses one
-instance of each with fmi2Reset; the loaded runner is cached per process. Couplings and
-results are those of :func:`ngfmu.run.system.run_driver` (Gauss-Seidel, no delay), with the
-residual at every communication point of ``[run] step_s``.
+Runs. The communication points are ``[run] step_s`` apart and the last one is the
+requested end ``days * 86400`` s (the last step is shorter when ``step_s`` does not
+divide the run). Couplings and results are those of :func:`ngfmu.run.system.run_driver`
+(Gauss-Seidel, no delay), with the residual at every communication point.
 
-Each finished batch goes to ``DIR/batches/batch_<i>.npz``; a rerun with the same
-scenario, seed and run count skips the batches already there. Outputs:
-``DIR/summary.csv`` (per run: the sampled inputs, max and final residual in arcsec),
-``DIR/percentiles.csv`` (time, p50, p95, p99.7 of the residual in arcsec) and
-``DIR/percentiles.png``. With a remote scheduler, the workers must see the FMU paths and
-be able to run the C compiler (or share the cache folder).
+Workers. The runs go to dask.distributed in batches of ``batch_size`` (a LocalCluster
+with one single-threaded worker process per core by default, or the scheduler at
+ADDRESS). A worker needs only this package installed: no C compiler, no shared file
+system. The client reads the C batch runner ``ngfmu_batch.so`` (compiled by ``ngfmu
+build`` beside the FMUs, from ``fmu_src/batch/ngfmu_batch.c``) and the linux64 binaries
+of NGDrift and NGCompensator from ``--dist`` and scatters their bytes to every worker
+through dask (:class:`Binaries`). A worker writes them into a temporary folder once,
+loads them (the runner dlopens both FMU binaries and reuses one instance of each with
+fmi2Reset) and removes the files again; the loaded runner is cached per worker thread
+by the bytes' content hash.
+
+Percentiles at scale. No residual trace is kept: each batch bins its residuals, per
+output time, into a fixed histogram (:class:`ResidualHistogram`), and the study adds the
+batches' counts, so the memory of the client and of a worker does not grow with the
+number of runs. Bins: one for [0, 1e-4) arcsec, then 200 per decade (edges
+``1e-4 * 10**(j / 200)`` arcsec) up to pi rad = 648000 arcsec. A percentile is
+interpolated between the geometric centres of the bins that hold the two order
+statistics of numpy's default (linear) definition, so it is within
+``0.58 % * exact + 5e-5 arcsec`` of ``numpy.percentile`` on all residuals
+(:data:`RELATIVE_ACCURACY`, :data:`ABSOLUTE_ACCURACY_ARCSEC`).
+
+Resume and reuse. Each finished batch is kept as ``DIR/batches/runs_<start>-<stop>.npz``
+(the inputs, max and final residual, clipped flags and the histogram counts of runs
+start .. stop - 1), named by its runs and stamped with a fingerprint of the scenario and
+the sampling settings (not the run count, not the batch size). A rerun computes only the
+runs no batch file covers: an interrupted study resumes, and a study with more runs
+reuses the batches of a smaller one (a smaller one reuses the first runs of a larger).
+Batch files of another scenario or seed in DIR are removed.
+
+Outputs: ``DIR/summary.csv`` (per run: the sampled inputs, max and final residual in
+arcsec, the clipped inputs; streamed, one batch at a time), ``DIR/percentiles.csv``
+(time, p50, p95, p99.7 of the residual in arcsec) and ``DIR/percentiles.png``.
 """
 
 from __future__ import annotations
@@ -45,22 +70,28 @@ from __future__ import annotations
 import argparse
 import ctypes
 import hashlib
+import io
 import json
 import math
 import os
-import subprocess
+import re
+import resource
+import signal
 import sys
 import tempfile
 import threading
 import time
+import xml.etree.ElementTree as ET
 import zipfile
-from dataclasses import asdict, dataclass
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ngfmu.fmu import build, compiler
+from ngfmu.errors import UserError
+from ngfmu.fmu import build
 from ngfmu.fmu.variables import DAY, MODELS, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
 from ngfmu.run.scenario import (
     COEFFICIENTS,
@@ -70,17 +101,25 @@ from ngfmu.run.scenario import (
     scenario_from_dict,
 )
 
-BATCH_SOURCE = Path(__file__).resolve().parents[2] / "fmu_src" / "batch" / "ngfmu_batch.c"
 PERCENTILES = (50.0, 95.0, 99.7)
+CLIPPED_INPUTS = (*(f"{m}_true" for m in COEFFICIENTS), *(f"{m}_estimate" for m in COEFFICIENTS),
+                  "latitude_deg", "rho0_deg")
+"""The inputs that may be clipped, in the order of the bits of a run's clipped flags."""
+VALID_RANGES = {**dict.fromkeys(CLIPPED_INPUTS[:8], (-1.0, 1.0)),
+                "latitude_deg": (-90.0, 90.0), "rho0_deg": (0.0, 180.0)}
 SUMMARY_COLUMNS = (
-    "run", *(f"{m}_true" for m in COEFFICIENTS), *(f"{m}_estimate" for m in COEFFICIENTS),
-    "latitude_deg", "rho0_deg", "sigma0_deg", "max_residual_arcsec", "final_residual_arcsec")
+    "run", *CLIPPED_INPUTS[:8], "latitude_deg", "rho0_deg", "sigma0_deg", "max_residual_arcsec",
+    "final_residual_arcsec", "clipped")
+CONNECT_TIMEOUT_S = 10.0
+"""How long to wait for the dask scheduler at ``--scheduler`` to answer."""
 _DRAWS = 11
 """Draws per run: 4 true-m, 4 calibration, latitude, rho0 normals, 1 uniform for sigma0."""
+_FORMAT = 3
+"""Version of the batch files: part of the fingerprint."""
 
 
 class MonteCarloError(RuntimeError):
-    """The batch runner cannot be built or loaded, or a run failed."""
+    """The batch runner cannot be loaded, or a run failed."""
 
 
 # --------------------------------------------------------------------------- configuration
@@ -145,14 +184,22 @@ def load_study(path: str | Path) -> tuple[Scenario, MonteCarloConfig]:
     return study_from_dict(read_toml(path), name=Path(path).stem)
 
 
+def communication_times(scenario: Scenario) -> np.ndarray:
+    """The communication points in s: ``i * step_s``, the last one exactly ``days * 86400``."""
+    times = np.asarray(scenario.times, dtype=float)
+    times[-1] = scenario.stop_time
+    return times
+
+
 # --------------------------------------------------------------------------- sampling
 
 
 def sample_inputs(scenario: Scenario, config: MonteCarloConfig, start: int,
                   stop: int) -> dict[str, np.ndarray]:
-    """The inputs of runs ``start .. stop - 1``: m_true, m_estimate (n, 4), degrees (n,)."""
+    """The inputs of runs ``start .. stop - 1``: m_true, m_estimate (n, 4), degrees (n,),
+    and ``clipped`` (n,): bit j set when input :data:`CLIPPED_INPUTS`\\ [j] was clipped."""
     n = stop - start
-    draws = np.empty((n, _DRAWS + 1))
+    draws = np.empty((n, _DRAWS))
     for j, run in enumerate(range(start, stop)):
         rng = np.random.Generator(np.random.PCG64(
             np.random.SeedSequence(config.seed, spawn_key=(run,))))
@@ -160,74 +207,178 @@ def sample_inputs(scenario: Scenario, config: MonteCarloConfig, start: int,
         draws[j, _DRAWS - 1] = rng.random()
     gyro = np.array([scenario.gyro[m] for m in COEFFICIENTS])
     bias = np.array([scenario.compensator[m] for m in COEFFICIENTS]) - gyro
-    m_true = np.clip(gyro + config.m_sigma * draws[:, 0:4], -1.0, 1.0)
-    m_estimate = np.clip(m_true + bias + config.calibration_sigma * draws[:, 4:8], -1.0, 1.0)
-    latitude = np.clip(scenario.latitude_deg + config.latitude_sigma_deg * draws[:, 8], -90, 90)
-    rho0 = np.clip(scenario.rho0_deg + config.rho0_sigma_deg * draws[:, 9], 0.0, 180.0)
+    raw_true = gyro + config.m_sigma * draws[:, 0:4]
+    m_true = np.clip(raw_true, -1.0, 1.0)
+    raw = np.column_stack([  # the estimate's error is about the (clipped) true value
+        raw_true, m_true + bias + config.calibration_sigma * draws[:, 4:8],
+        scenario.latitude_deg + config.latitude_sigma_deg * draws[:, 8],
+        scenario.rho0_deg + config.rho0_sigma_deg * draws[:, 9]])
+    low, high = np.array([VALID_RANGES[name] for name in CLIPPED_INPUTS]).T
+    clipped_values = np.clip(raw, low, high)
+    flags = (clipped_values != raw) @ (1 << np.arange(len(CLIPPED_INPUTS)))
     sigma0 = (360.0 * draws[:, 10] if config.sigma0_uniform
               else np.full(n, scenario.sigma0_deg))
-    return {"run": np.arange(start, stop), "m_true": m_true, "m_estimate": m_estimate,
-            "latitude_deg": latitude, "rho0_deg": rho0, "sigma0_deg": sigma0}
+    return {"run": np.arange(start, stop), "m_true": clipped_values[:, 0:4],
+            "m_estimate": clipped_values[:, 4:8], "latitude_deg": clipped_values[:, 8],
+            "rho0_deg": clipped_values[:, 9], "sigma0_deg": sigma0,
+            "clipped": flags.astype(np.uint16)}
+
+
+def clipped_names(flags: int) -> list[str]:
+    """The names of the inputs whose bits are set in ``flags``."""
+    return [name for j, name in enumerate(CLIPPED_INPUTS) if int(flags) >> j & 1]
+
+
+# --------------------------------------------------------------------------- histogram
+
+HISTOGRAM_LOW_ARCSEC = 1e-4
+"""Upper edge of the first bin [0, 1e-4) arcsec."""
+HISTOGRAM_HIGH_ARCSEC = math.pi * RAD_TO_ARCSEC
+"""The largest possible residual, pi rad."""
+BINS_PER_DECADE = 200
+_LOG_BINS = math.ceil(math.log10(HISTOGRAM_HIGH_ARCSEC / HISTOGRAM_LOW_ARCSEC) * BINS_PER_DECADE)
+N_BINS = 1 + _LOG_BINS
+RELATIVE_ACCURACY = 10 ** (0.5 / BINS_PER_DECADE) - 1
+"""Relative error bound of an estimated percentile (the half-width of a bin, 0.577 %)."""
+ABSOLUTE_ACCURACY_ARCSEC = HISTOGRAM_LOW_ARCSEC / 2
+"""Absolute error bound added to the relative one (half the first bin), arcsec."""
+
+
+def bin_index(arcsec: np.ndarray) -> np.ndarray:
+    """The histogram bin (0 .. N_BINS - 1) of each residual in arcsec (>= 0)."""
+    values = np.asarray(arcsec, dtype=float)
+    with np.errstate(divide="ignore"):
+        index = 1 + np.floor(np.log10(values / HISTOGRAM_LOW_ARCSEC) * BINS_PER_DECADE)
+    index = np.where(values < HISTOGRAM_LOW_ARCSEC, 0, index)
+    return np.clip(index, 0, N_BINS - 1).astype(np.int64)
+
+
+def bin_centres() -> np.ndarray:
+    """The value (arcsec) that stands for each bin: its geometric centre; LOW / 2 for bin 0."""
+    j = np.arange(N_BINS - 1)
+    return np.concatenate([[HISTOGRAM_LOW_ARCSEC / 2],
+                           HISTOGRAM_LOW_ARCSEC * 10 ** ((j + 0.5) / BINS_PER_DECADE)])
+
+
+class ResidualHistogram:
+    """Counts of the residual per output time and bin, and the exact smallest and largest
+    residual per output time; mergeable, of fixed size."""
+
+    def __init__(self, n_times: int) -> None:
+        self.counts = np.zeros((n_times, N_BINS), dtype=np.int64)
+        self.minimum = np.full(n_times, np.inf)
+        self.maximum = np.full(n_times, -np.inf)
+
+    @staticmethod
+    def sparse(arcsec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The counts of residuals (runs, times) in arcsec as (flat index, count) pairs."""
+        arcsec = np.asarray(arcsec)
+        flat = (np.arange(arcsec.shape[1]) * N_BINS + bin_index(arcsec)).ravel()
+        index, count = np.unique(flat, return_counts=True)
+        return index.astype(np.int32), count.astype(np.int32)
+
+    def add_sparse(self, index: np.ndarray, count: np.ndarray, minimum: np.ndarray,
+                   maximum: np.ndarray) -> None:
+        """Add the counts of :meth:`sparse` (unique indices) and the per-time extremes."""
+        self.counts.reshape(-1)[index] += count
+        np.minimum(self.minimum, minimum, out=self.minimum)
+        np.maximum(self.maximum, maximum, out=self.maximum)
+
+    def add(self, arcsec: np.ndarray) -> None:
+        """Add residuals of shape (runs, times) in arcsec."""
+        arcsec = np.asarray(arcsec)
+        self.add_sparse(*self.sparse(arcsec), arcsec.min(axis=0), arcsec.max(axis=0))
+
+    @property
+    def runs(self) -> int:
+        """Number of runs counted."""
+        return int(self.counts[0].sum()) if len(self.counts) else 0
+
+    def _order_statistic(self, cumulative: np.ndarray, centres: np.ndarray, rank: int,
+                         n: int) -> np.ndarray:
+        """x[rank] per time: exact for the smallest and the largest, else its bin's centre."""
+        if rank == 0:
+            return self.minimum
+        if rank == n - 1:
+            return self.maximum
+        return centres[(cumulative <= rank).sum(axis=1)]
+
+    def percentiles(self, levels: tuple[float, ...] = PERCENTILES) -> np.ndarray:
+        """Estimated percentiles (len(levels), times) in arcsec; see the module docstring.
+
+        numpy's linear percentile of n values is ``x[k] + f (x[k+1] - x[k])`` at the rank
+        ``r = q / 100 (n - 1)``, ``k = floor(r)``, ``f = r - k`` (x sorted). Here x[k] and
+        x[k+1] are replaced by the centres of their bins, each within RELATIVE_ACCURACY
+        * x + ABSOLUTE_ACCURACY_ARCSEC of the value, hence the same bound for the result;
+        the smallest and the largest value are exact, and the result is clamped to them.
+        """
+        n = self.runs
+        if n == 0:
+            raise ValueError("no runs in the histogram")
+        cumulative = np.cumsum(self.counts, axis=1)
+        centres = bin_centres()
+        result = np.empty((len(levels), len(self.counts)))
+        for i, level in enumerate(levels):
+            rank = level / 100.0 * (n - 1)
+            k = math.floor(rank)
+            f = rank - k
+            low, high = (self._order_statistic(cumulative, centres, rank, n)
+                         for rank in (k, min(k + 1, n - 1)))
+            result[i] = np.clip(low + f * (high - low), self.minimum, self.maximum)
+        return result
 
 
 # --------------------------------------------------------------------------- C batch runner
 
 
-def cache_dir() -> Path:
-    """Where the compiled runner and the extracted FMU binaries go ($NGFMU_CACHE)."""
-    root = os.environ.get("NGFMU_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "ngfmu")
-    return Path(root)
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
-    with os.fdopen(fd, "wb") as file:
-        file.write(data)
-    os.replace(tmp, path)
-
-
-def batch_library() -> Path:
-    """Compile ``ngfmu_batch.c`` into the cache (once per source and flags); its path."""
-    headers = compiler.fmi_headers_dir()
-    flags = ["-std=c99", "-O2", *compiler.WARNINGS, "-fPIC", "-shared"]
-    source = BATCH_SOURCE.read_bytes()
-    key = hashlib.sha256(repr((source, flags, str(headers))).encode()).hexdigest()[:16]
-    library = cache_dir() / "batch" / key / "ngfmu_batch.so"
-    if library.is_file():
-        return library
-    library.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=library.parent, suffix=".so")
-    os.close(fd)
-    command = [compiler.compiler(), *flags, "-I", str(headers), str(BATCH_SOURCE), "-o", tmp,
-               "-lm", "-ldl"]
-    result = subprocess.run(command, capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        os.unlink(tmp)
-        raise MonteCarloError(f"compiling the batch runner failed:\n{' '.join(command)}\n"
-                              f"{result.stderr}")
-    os.replace(tmp, library)
-    return library
-
-
-def _extract_binary(fmu: Path) -> tuple[Path, str]:
-    """The linux64 binary of ``fmu`` extracted into the cache, and its GUID."""
-    import xml.etree.ElementTree as ET
-
-    data = fmu.read_bytes()
-    key = hashlib.sha256(data).hexdigest()[:16]
+def _fmu_binary(fmu: Path) -> tuple[bytes, str]:
+    """The linux64 binary of ``fmu`` and its GUID; checks that it is this ngfmu's FMU."""
     with zipfile.ZipFile(fmu) as archive:
         root = ET.fromstring(archive.read("modelDescription.xml"))
         identifier = root.find("CoSimulation").get("modelIdentifier")
         guid = root.get("guid")
-        target = cache_dir() / "fmus" / key / f"{identifier}.so"
-        if not target.is_file():
-            _atomic_write(target, archive.read(f"binaries/linux64/{identifier}.so"))
+        data = archive.read(f"binaries/linux64/{identifier}.so")
     spec = MODELS.get(identifier)
     if spec is None or spec.guid != guid:
         raise MonteCarloError(f"{fmu} is not an FMU of this version of ngfmu")
-    return target, guid
+    return data, guid
+
+
+@dataclass(frozen=True)
+class Binaries:
+    """What a worker needs to run batches: the bytes of the batch runner and of the two
+    FMUs' linux64 binaries, with the FMUs' GUIDs. Sent to the workers through dask."""
+
+    runner: bytes
+    drift: bytes
+    drift_guid: str
+    compensator: bytes
+    compensator_guid: str
+    key: str = field(default="")
+    """sha256 of the bytes (hex, 16 digits): what the workers cache the loaded runner by."""
+
+    def __post_init__(self) -> None:
+        if not self.key:
+            digest = hashlib.sha256()
+            for part in (self.runner, self.drift, self.drift_guid.encode(), self.compensator,
+                         self.compensator_guid.encode()):
+                digest.update(hashlib.sha256(part).digest())
+            object.__setattr__(self, "key", digest.hexdigest()[:16])
+
+    @classmethod
+    def from_dist(cls, dist: str | Path) -> Binaries:
+        """Read ngfmu_batch.so, NGDrift.fmu and NGCompensator.fmu from ``dist``."""
+        dist = Path(dist)
+        drift, drift_guid = _fmu_binary(dist / "NGDrift.fmu")
+        compensator, compensator_guid = _fmu_binary(dist / "NGCompensator.fmu")
+        return cls((dist / build.BATCH_RUNNER).read_bytes(), drift, drift_guid, compensator,
+                   compensator_guid)
+
+
+def missing_files(dist: Path) -> list[str]:
+    """The files of ``dist`` that a study needs and that are not there."""
+    return [name for name in ("NGDrift.fmu", "NGCompensator.fmu", build.BATCH_RUNNER)
+            if not (dist / name).is_file()]
 
 
 def _value_references() -> list[int]:
@@ -243,52 +394,69 @@ _INTS = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
 
 
 class BatchRunner:
-    """The C batch runner with one NGDrift and one NGCompensator instance, reused."""
+    """The C batch runner with one NGDrift and one NGCompensator instance, reused.
 
-    def __init__(self, drift_fmu: str | Path, compensator_fmu: str | Path) -> None:
-        self._lib = ctypes.CDLL(str(batch_library()))
-        self._lib.ngb_open.restype = ctypes.c_int
-        self._lib.ngb_open.argtypes = [ctypes.c_char_p] * 4 + [
-            ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_void_p), ctypes.c_char_p,
-            ctypes.c_size_t]
-        self._lib.ngb_close.restype = None
-        self._lib.ngb_close.argtypes = [ctypes.c_void_p]
-        self._lib.ngb_run.restype = ctypes.c_int
-        self._lib.ngb_run.argtypes = [
-            ctypes.c_void_p, ctypes.c_size_t, _DOUBLES, _DOUBLES, _INTS, _DOUBLES, _DOUBLES,
-            _DOUBLES, ctypes.c_double, ctypes.c_size_t, ctypes.c_size_t, _DOUBLES,
-            ctypes.c_char_p, ctypes.c_size_t]
-        drift, drift_guid = _extract_binary(Path(drift_fmu))
-        comp, comp_guid = _extract_binary(Path(compensator_fmu))
-        vrs = _value_references()
-        vr_array = (ctypes.c_uint * len(vrs))(*vrs)
+    The three shared libraries are written from ``binaries`` into a temporary folder,
+    loaded, and deleted again (a loaded library needs no file): nothing is left on disk.
+    """
+
+    def __init__(self, binaries: Binaries) -> None:
         self._message = ctypes.create_string_buffer(1024)
-        self._handle = ctypes.c_void_p()
-        status = self._lib.ngb_open(str(drift).encode(), drift_guid.encode(), str(comp).encode(),
-                                    comp_guid.encode(), vr_array, ctypes.byref(self._handle),
-                                    self._message, len(self._message))
+        self._handle: ctypes.c_void_p | None = ctypes.c_void_p()
+        with tempfile.TemporaryDirectory(prefix="ngfmu-mc-") as tmp:
+            paths = {}
+            for name, data in (("ngfmu_batch", binaries.runner), ("NGDrift", binaries.drift),
+                               ("NGCompensator", binaries.compensator)):
+                paths[name] = Path(tmp) / f"{name}.so"
+                paths[name].write_bytes(data)
+            try:
+                self._lib = ctypes.CDLL(str(paths["ngfmu_batch"]))
+            except OSError as error:
+                raise MonteCarloError(f"cannot load the batch runner: {error}") from error
+            self._lib.ngb_open.restype = ctypes.c_int
+            self._lib.ngb_open.argtypes = [ctypes.c_char_p] * 4 + [
+                ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_void_p),
+                ctypes.c_char_p, ctypes.c_size_t]
+            self._lib.ngb_close.restype = None
+            self._lib.ngb_close.argtypes = [ctypes.c_void_p]
+            self._lib.ngb_run.restype = ctypes.c_int
+            self._lib.ngb_run.argtypes = [
+                ctypes.c_void_p, ctypes.c_size_t, _DOUBLES, _DOUBLES, _INTS, _DOUBLES,
+                _DOUBLES, _DOUBLES, _DOUBLES, ctypes.c_size_t, ctypes.c_size_t, _DOUBLES,
+                ctypes.c_char_p, ctypes.c_size_t]
+            vrs = _value_references()
+            vr_array = (ctypes.c_uint * len(vrs))(*vrs)
+            status = self._lib.ngb_open(
+                str(paths["NGDrift"]).encode(), binaries.drift_guid.encode(),
+                str(paths["NGCompensator"]).encode(), binaries.compensator_guid.encode(),
+                vr_array, ctypes.byref(self._handle), self._message, len(self._message))
         if status != 0:
             raise MonteCarloError(self._message.value.decode(errors="replace"))
         self._lock = threading.Lock()
 
     def run(self, m_true: np.ndarray, m_estimate: np.ndarray, method: int | np.ndarray,
-            latitude: np.ndarray, rho0: np.ndarray, sigma0: np.ndarray, *, step: float,
-            n_steps: int, output_every: int = 1) -> np.ndarray:
-        """Residuals (rad), shape (n, n_steps // output_every + 1); angles in rad."""
+            latitude: np.ndarray, rho0: np.ndarray, sigma0: np.ndarray, *,
+            times: np.ndarray, output_every: int = 1) -> np.ndarray:
+        """Residuals (rad) at every ``output_every``-th of the communication points
+        ``times`` (s, increasing), shape (n, (len(times) - 1) // output_every + 1);
+        angles in rad."""
         m_true = np.ascontiguousarray(m_true, dtype=np.float64).reshape(-1, 4)
         n = len(m_true)
         m_estimate = np.ascontiguousarray(m_estimate, dtype=np.float64).reshape(n, 4)
         methods = np.ascontiguousarray(np.broadcast_to(method, (n,)), dtype=np.intc)
         latitude, rho0, sigma0 = (np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=np.float64)
                                   for a in (latitude, rho0, sigma0))
-        if output_every <= 0 or n_steps % output_every:
-            raise ValueError(f"output_every = {output_every} must divide n_steps = {n_steps}")
+        times = np.ascontiguousarray(times, dtype=np.float64)
+        n_steps = len(times) - 1
+        if output_every <= 0 or n_steps <= 0 or n_steps % output_every:
+            raise ValueError(f"output_every = {output_every} must divide the "
+                             f"{n_steps} steps of times")
         residual = np.empty((n, n_steps // output_every + 1))
         with self._lock:
             if self._handle is None:
                 raise MonteCarloError("the batch runner is closed")
             status = self._lib.ngb_run(self._handle, n, m_true, m_estimate, methods, latitude,
-                                       rho0, sigma0, float(step), n_steps, output_every,
+                                       rho0, sigma0, times, n_steps, output_every,
                                        residual, self._message, len(self._message))
             if status != 0:
                 raise MonteCarloError(self._message.value.decode(errors="replace"))
@@ -302,65 +470,145 @@ class BatchRunner:
                 self._handle = None
 
 
-_RUNNERS: dict[tuple[str, str, int], BatchRunner] = {}
+_RUNNERS: dict[tuple[str, int], BatchRunner] = {}
 _RUNNERS_LOCK = threading.Lock()
 
 
-def cached_runner(drift_fmu: str | Path, compensator_fmu: str | Path) -> BatchRunner:
-    """The process's runner for these FMUs (one per thread: the handle is not shared)."""
-    key = (str(Path(drift_fmu).resolve()), str(Path(compensator_fmu).resolve()),
-           threading.get_ident())
+def cached_runner(binaries: Binaries) -> BatchRunner:
+    """The process's runner for these binaries (one per thread: a handle is not shared)."""
+    key = (binaries.key, threading.get_ident())
     with _RUNNERS_LOCK:
         runner = _RUNNERS.get(key)
         if runner is None:
-            runner = _RUNNERS[key] = BatchRunner(drift_fmu, compensator_fmu)
+            runner = _RUNNERS[key] = BatchRunner(binaries)
         return runner
 
 
-def run_batch(scenario: Scenario, config: MonteCarloConfig, fmu_dir: str, start: int,
+def run_batch(scenario: Scenario, config: MonteCarloConfig, binaries: Binaries, start: int,
               stop: int) -> dict[str, np.ndarray]:
-    """Sample and run runs ``start .. stop - 1``; the dask task. Residuals in rad."""
-    runner = cached_runner(Path(fmu_dir) / "NGDrift.fmu", Path(fmu_dir) / "NGCompensator.fmu")
+    """Sample and run runs ``start .. stop - 1``; the dask task.
+
+    Returns the inputs, ``max_residual`` and ``final_residual`` (arcsec) per run, the
+    residuals binned per output time (``hist_index``, ``hist_count``, ``hist_min``,
+    ``hist_max``, see :class:`ResidualHistogram`) and the compute time ``seconds``."""
+    runner = cached_runner(binaries)
     inputs = sample_inputs(scenario, config, start, stop)
     began = time.perf_counter()
     residual = runner.run(inputs["m_true"], inputs["m_estimate"], scenario.method_value,
                           np.radians(inputs["latitude_deg"]), np.radians(inputs["rho0_deg"]),
-                          np.radians(inputs["sigma0_deg"]), step=scenario.step_s,
-                          n_steps=scenario.n_steps)
-    return {**inputs, "residual": residual,
+                          np.radians(inputs["sigma0_deg"]), times=communication_times(scenario))
+    residual *= RAD_TO_ARCSEC
+    if not np.isfinite(residual).all():
+        bad = int(np.flatnonzero(~np.isfinite(residual).all(axis=1))[0])
+        raise MonteCarloError(f"run {start + bad}: a residual is not finite")
+    index, count = ResidualHistogram.sparse(residual)
+    return {**inputs, "max_residual": residual.max(axis=1), "final_residual": residual[:, -1],
+            "hist_index": index, "hist_count": count, "hist_min": residual.min(axis=0),
+            "hist_max": residual.max(axis=0),
             "seconds": np.array(time.perf_counter() - began)}
 
 
-# --------------------------------------------------------------------------- the study
+def peak_rss_bytes() -> int:
+    """The peak resident memory of this process so far, in bytes (Linux: ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def fingerprint(scenario: Scenario, config: MonteCarloConfig, runs: int) -> str:
-    """What the batch files depend on (not the batch size: runs do not depend on it)."""
+# --------------------------------------------------------------------------- batch files
+
+
+def fingerprint(scenario: Scenario, config: MonteCarloConfig) -> str:
+    """What the batch files depend on: the scenario and the sampling, not the run count nor
+    the batch size (a run does not depend on them), and the histogram's bins."""
     fields = {k: v for k, v in asdict(scenario).items() if k not in ("name", "engine")}
     settings = {k: v for k, v in asdict(config).items() if k != "batch_size"}
-    text = json.dumps([fields, settings, runs], sort_keys=True)
+    grid = [_FORMAT, HISTOGRAM_LOW_ARCSEC, BINS_PER_DECADE, N_BINS]
+    text = json.dumps([fields, settings, grid], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def batch_path(out_dir: Path, index: int) -> Path:
-    """The file of batch ``index``."""
-    return out_dir / "batches" / f"batch_{index}.npz"
+_BATCH_NAME = re.compile(r"runs_(\d+)-(\d+)\.npz")
 
 
-def _batch_is_done(path: Path, stamp: str, start: int, stop: int) -> bool:
-    try:
-        with np.load(path) as data:
-            return (str(data["fingerprint"]) == stamp and int(data["run"][0]) == start
-                    and int(data["run"][-1]) == stop - 1 and len(data["run"]) == stop - start)
-    except (OSError, KeyError, ValueError, IndexError, zipfile.BadZipFile):
-        return False
+def batch_path(out_dir: Path, start: int, stop: int) -> Path:
+    """The file of the batch of runs ``start .. stop - 1``."""
+    return out_dir / "batches" / f"runs_{start}-{stop}.npz"
 
 
 def _save_batch(path: Path, stamp: str, result: dict[str, np.ndarray]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".part.npz")
-    np.savez(tmp, fingerprint=np.array(stamp), **result)
+    np.savez_compressed(tmp, fingerprint=np.array(stamp), **result)
     os.replace(tmp, path)
+
+
+def _stamp_of(path: Path) -> str | None:
+    try:
+        with np.load(path) as data:
+            return str(data["fingerprint"])
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+@dataclass
+class Plan:
+    """Which batch files cover runs 0 .. runs - 1, and which runs are still to compute."""
+
+    kept: list[tuple[int, int, Path]]
+    """(start, stop, path) of the files to use, in run order."""
+    todo: list[tuple[int, int]]
+    """(start, stop) of the batches to compute, in run order."""
+    foreign: list[Path]
+    """Batch files of another scenario or seed, or unreadable."""
+
+    @property
+    def todo_runs(self) -> int:
+        """Number of runs to compute."""
+        return sum(stop - start for start, stop in self.todo)
+
+
+def plan_study(out_dir: Path, stamp: str, runs: int, batch_size: int) -> Plan:
+    """Match the batch files in ``out_dir/batches`` against runs 0 .. runs - 1.
+
+    The runs no file covers are split into batches at multiples of ``batch_size``, so that
+    a later, larger study finds whole batches. A file that holds runs beyond ``runs`` is
+    not used (its histogram cannot be cut): a smaller study recomputes that one batch."""
+    files: list[tuple[int, int, Path]] = []
+    foreign: list[Path] = []
+    for path in sorted((out_dir / "batches").glob("runs_*.npz")):
+        match = _BATCH_NAME.fullmatch(path.name)
+        if match is None:
+            continue
+        start, stop = int(match[1]), int(match[2])
+        if start >= stop or _stamp_of(path) != stamp:
+            foreign.append(path)
+        else:
+            files.append((start, stop, path))
+    files.sort(key=lambda f: (f[0], -f[1]))
+    kept: list[tuple[int, int, Path]] = []
+    gaps: list[tuple[int, int]] = []
+    position = 0
+    for start, stop, path in files:
+        if position >= runs:
+            break
+        if start < position or stop > runs:
+            continue  # overlaps a file already used, or holds runs beyond this study
+        if start > position:
+            gaps.append((position, min(start, runs)))
+        kept.append((start, stop, path))
+        position = stop
+    if position < runs:
+        gaps.append((position, runs))
+    todo = []
+    for low, high in gaps:
+        cut = low
+        while cut < high:
+            end = min((cut // batch_size + 1) * batch_size, high)
+            todo.append((cut, end))
+            cut = end
+    return Plan(kept=kept, todo=todo, foreign=foreign)
+
+
+# --------------------------------------------------------------------------- the study
 
 
 @dataclass
@@ -369,10 +617,21 @@ class StudyResult:
 
     runs: int
     computed_runs: int
-    computed_batches: list[int]
+    computed_batches: list[tuple[int, int]]
+    """(start, stop) of the batches computed in this call."""
     seconds: float
     """Wall time of the computing phase (0 when everything was on disk)."""
     paths: dict[str, Path]
+    clipped: dict[str, int]
+    """Per input, how many of the runs had it clipped to its valid range."""
+    clipped_runs: int
+    """Runs with at least one clipped input."""
+    removed: int = 0
+    """Batch files of another scenario or seed that were removed."""
+    client_peak_rss: int | None = None
+    """Peak resident memory of this process (the dask client), bytes."""
+    worker_peak_rss: dict[str, int] = field(default_factory=dict)
+    """Peak resident memory of each dask worker after the computation, bytes."""
 
     @property
     def runs_per_second(self) -> float:
@@ -397,95 +656,161 @@ class _Progress:
         self._bar.close()
 
 
-def _client(scheduler: str | None, workers: int | None) -> Any:
+def connect(scheduler: str | None, workers: int | None) -> Any:
+    """A dask client: of the scheduler at ``scheduler``, else of a new LocalCluster.
+
+    An address that does not answer within :data:`CONNECT_TIMEOUT_S` raises
+    :class:`UserError` naming ``--scheduler``."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler)
+        try:
+            return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, ValueError, TypeError) as error:
+            reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise UserError(f"--scheduler {scheduler}: no dask scheduler answered within "
+                            f"{CONNECT_TIMEOUT_S:g} s ({reason})") from None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+    # Ctrl-C reaches every process of the terminal's group: the worker processes inherit
+    # an ignored SIGINT, so that only this process stops (and says so) and closes them
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address="127.0.0.1:0",
+                               silence_logs=40)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return Client(cluster)
+
+
+def _close(client: Any, futures: list[Any]) -> None:
+    """Cancel what is left and close the client and its LocalCluster, quietly: after Ctrl-C
+    the in-process scheduler logs every task it drops as CRITICAL."""
+    import logging
+
+    cluster = getattr(client, "cluster", None)
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.CRITICAL + 1)
+    try:
+        if futures:
+            client.cancel(futures)
+        if cluster is not None:
+            cluster.close()
+        client.close()
+    finally:
+        log.setLevel(level)
 
 
 def run_study(scenario: Scenario, config: MonteCarloConfig, runs: int, fmu_dir: str | Path,
               out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
               client: Any = None, progress: bool = True) -> StudyResult:
-    """Run (or resume) the study and write the outputs; see the module docstring."""
+    """Run (or resume, or extend) the study and write the outputs; see the module docstring.
+
+    ``client``: a dask client to use (else one is made from ``scheduler``/``workers`` and
+    closed at the end)."""
     if runs <= 0:
         raise ValueError(f"runs = {runs} must be > 0")
     out_dir = Path(out_dir)
-    fmu_dir = str(Path(fmu_dir).resolve())
-    batch_library()  # compile once here rather than in every worker at the same time
-    stamp = fingerprint(scenario, config, runs)
-    size = config.batch_size
-    ranges = [(i, start, min(start + size, runs)) for i, start in enumerate(range(0, runs, size))]
-    todo = [r for r in ranges if not _batch_is_done(batch_path(out_dir, r[0]), stamp, *r[1:])]
-    for stale in (out_dir / "batches").glob("batch_*.npz") if todo else ():
-        index = stale.stem.removeprefix("batch_")
-        if not index.isdigit() or int(index) >= len(ranges):
-            stale.unlink()  # from an earlier study with more batches
+    binaries = Binaries.from_dist(fmu_dir)
+    stamp = fingerprint(scenario, config)
+    plan = plan_study(out_dir, stamp, runs, config.batch_size)
+    removed = len(plan.foreign)
+    for path in plan.foreign:
+        path.unlink()
     seconds = 0.0
-    if todo:
+    worker_rss: dict[str, int] = {}
+    if plan.todo:
         own = client is None
         if own:
-            client = _client(scheduler, workers)
-        bar = _Progress(runs, runs - sum(stop - start for _, start, stop in todo), progress)
+            client = connect(scheduler, workers)
+        bar = _Progress(runs, runs - plan.todo_runs, progress)
+        futures: dict[Any, tuple[int, int]] = {}
         try:
             from dask.distributed import as_completed
 
             began = time.perf_counter()
-            futures = {client.submit(run_batch, scenario, config, fmu_dir, start, stop,
-                                     key=f"ngfmu-mc-{stamp}-{size}-{i}", pure=False): i
-                       for i, start, stop in todo}
+            shipped = client.scatter(binaries, broadcast=True, hash=True)
+            futures = {client.submit(run_batch, scenario, config, shipped, start, stop,
+                                     key=f"ngfmu-mc-{stamp}-{start}-{stop}", pure=False):
+                       (start, stop) for start, stop in plan.todo}
             for future in as_completed(futures):
                 result = future.result()
-                _save_batch(batch_path(out_dir, futures[future]), stamp, result)
+                _save_batch(batch_path(out_dir, *futures[future]), stamp, result)
                 bar.update(len(result["run"]))
                 future.release()
             seconds = time.perf_counter() - began
+            worker_rss = client.run(peak_rss_bytes)
         finally:
             bar.close()
+            pending = [future for future in futures if not future.done()]
             if own:
-                cluster = getattr(client, "cluster", None)
-                client.close()
-                if cluster is not None:
-                    cluster.close()
-    paths = write_outputs(scenario, out_dir, [batch_path(out_dir, i) for i, _, _ in ranges])
-    return StudyResult(runs=runs, computed_runs=sum(stop - start for _, start, stop in todo),
-                       computed_batches=[i for i, _, _ in todo], seconds=seconds, paths=paths)
+                _close(client, pending)
+            elif pending:
+                client.cancel(pending)
+        computed = plan.todo
+        plan = plan_study(out_dir, stamp, runs, config.batch_size)
+        if plan.todo:  # a file vanished under us
+            raise MonteCarloError(f"batches {plan.todo} missing in {out_dir / 'batches'}")
+    else:
+        computed = []
+    paths, clipped, clipped_runs = write_outputs(scenario, out_dir, plan.kept)
+    return StudyResult(runs=runs, computed_runs=sum(b - a for a, b in computed),
+                       computed_batches=computed, seconds=seconds, paths=paths, clipped=clipped,
+                       clipped_runs=clipped_runs, removed=removed,
+                       client_peak_rss=peak_rss_bytes() if computed else None,
+                       worker_peak_rss=worker_rss)
 
 
-def load_batches(paths: list[Path]) -> dict[str, np.ndarray]:
-    """The batch files concatenated in run order."""
-    parts: dict[str, list[np.ndarray]] = {}
-    for path in paths:
+def load_batches(kept: list[tuple[int, int, Path]]) -> Iterator[dict[str, np.ndarray]]:
+    """The arrays of each batch file, in run order, one file at a time."""
+    for _, _, path in kept:
         with np.load(path) as data:
-            for key in ("run", "m_true", "m_estimate", "latitude_deg", "rho0_deg",
-                        "sigma0_deg", "residual"):
-                parts.setdefault(key, []).append(data[key])
-    return {key: np.concatenate(value) for key, value in parts.items()}
+            yield {key: data[key] for key in data.files}
 
 
-def write_outputs(scenario: Scenario, out_dir: Path, paths: list[Path]) -> dict[str, Path]:
-    """summary.csv, percentiles.csv and percentiles.png from the batch files."""
-    data = load_batches(paths)
-    residual = data["residual"] * RAD_TO_ARCSEC
-    summary = np.column_stack([
-        data["run"], data["m_true"], data["m_estimate"], data["latitude_deg"],
-        data["rho0_deg"], data["sigma0_deg"], residual.max(axis=1), residual[:, -1]])
+def _summary_lines(batch: dict[str, np.ndarray]) -> str:
+    numbers = np.column_stack([
+        batch["run"], batch["m_true"], batch["m_estimate"], batch["latitude_deg"],
+        batch["rho0_deg"], batch["sigma0_deg"], batch["max_residual"], batch["final_residual"]])
+    text = io.StringIO()
+    np.savetxt(text, numbers, delimiter=",", fmt=["%d", *["%.17g"] * (numbers.shape[1] - 1)])
+    names = {int(f): " ".join(clipped_names(f)) for f in np.unique(batch["clipped"])}
+    return "".join(f"{line},{names[int(f)]}\n" for line, f in zip(
+        text.getvalue().splitlines(), batch["clipped"], strict=True))
+
+
+def write_outputs(scenario: Scenario, out_dir: Path, kept: list[tuple[int, int, Path]]
+                  ) -> tuple[dict[str, Path], dict[str, int], int]:
+    """summary.csv, percentiles.csv and percentiles.png from the batch files ``kept`` (in
+    run order), read one at a time; the paths, the clipped count per input and the number
+    of runs with a clipped input."""
+    times = communication_times(scenario)
+    histogram = ResidualHistogram(len(times))
+    clipped = dict.fromkeys(CLIPPED_INPUTS, 0)
+    clipped_runs = 0
     out_dir.mkdir(parents=True, exist_ok=True)
     summary_path = out_dir / "summary.csv"
-    np.savetxt(summary_path, summary, delimiter=",", header=",".join(SUMMARY_COLUMNS),
-               comments="", fmt=["%d", *["%.17g"] * (len(SUMMARY_COLUMNS) - 1)])
-    times = np.asarray(scenario.times)
-    levels = np.percentile(residual, PERCENTILES, axis=0)
+    partial = summary_path.with_name("summary.csv.part")
+    with partial.open("w") as summary:
+        summary.write(",".join(SUMMARY_COLUMNS) + "\n")
+        for batch in load_batches(kept):
+            summary.write(_summary_lines(batch))
+            histogram.add_sparse(batch["hist_index"], batch["hist_count"], batch["hist_min"],
+                                 batch["hist_max"])
+            flags = batch["clipped"].astype(np.int64)
+            clipped_runs += int(np.count_nonzero(flags))
+            for j, name in enumerate(CLIPPED_INPUTS):
+                clipped[name] += int(np.count_nonzero(flags >> j & 1))
+    partial.replace(summary_path)
+    levels = histogram.percentiles(PERCENTILES)
     percentiles_path = out_dir / "percentiles.csv"
     np.savetxt(percentiles_path, np.column_stack([times, levels.T]), delimiter=",",
                header="time,p50_arcsec,p95_arcsec,p99.7_arcsec", comments="", fmt="%.17g")
-    return {"summary": summary_path, "percentiles": percentiles_path,
-            "plot": plot_percentiles(times, levels, len(residual), scenario,
-                                     out_dir / "percentiles.png")}
+    paths = {"summary": summary_path, "percentiles": percentiles_path,
+             "plot": plot_percentiles(times, levels, histogram.runs, scenario,
+                                      out_dir / "percentiles.png")}
+    return paths, {k: v for k, v in clipped.items() if v}, clipped_runs
 
 
 def plot_percentiles(times: np.ndarray, levels: np.ndarray, runs: int, scenario: Scenario,
@@ -522,31 +847,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder for batches/, summary.csv, percentiles.csv and "
                         "percentiles.png (default: %(default)s)")
     parser.add_argument("--dist", type=Path, default=build.DEFAULT_DIST,
-                        help="folder with NGDrift.fmu and NGCompensator.fmu "
+                        help="folder with NGDrift.fmu, NGCompensator.fmu and ngfmu_batch.so "
                         "(default: %(default)s)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="address of a running dask scheduler (default: a LocalCluster)")
+                        help="address of a running dask scheduler, e.g. tcp://HOST:8786 "
+                        "(default: a LocalCluster)")
     parser.add_argument("--workers", type=int,
                         help="worker processes of the LocalCluster (default: one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
+def _check_out(out: Path) -> None:
+    """--out must be a folder that exists or can be made: checked before any work."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UserError(f"--out {out}: cannot make the folder: "
+                        f"{error.strerror or error}") from None
+    if not os.access(out, os.W_OK):
+        raise UserError(f"--out {out}: the folder is not writable")
+
+
+def _megabytes(n: int) -> str:
+    return f"{n / 2**20:.0f} MiB"
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run ``ngfmu montecarlo``: 0 on success, 1 if the FMUs are missing or a run fails,
-    2 on a bad scenario or option."""
-    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu") if not (args.dist / n).is_file()]
+    """Run ``ngfmu montecarlo``: 0 on success, 1 if the FMUs are missing or a run fails;
+    a bad scenario or option, or Ctrl-C, raise :class:`UserError` (one line, exit 2)."""
+    if args.runs <= 0:
+        raise UserError(f"--runs {args.runs}: must be an integer > 0")
+    if args.workers is not None and args.workers <= 0:
+        raise UserError(f"--workers {args.workers}: must be an integer > 0")
+    missing = missing_files(args.dist)
     if missing:
         print(f"error: {', '.join(missing)} not in {args.dist}; run 'ngfmu build' first",
               file=sys.stderr)
         return 1
-    if args.runs <= 0 or (args.workers is not None and args.workers <= 0):
-        print("error: --runs and --workers must be > 0", file=sys.stderr)
-        return 2
-    try:
-        scenario, config = load_study(args.scenario)
-    except ScenarioError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    scenario, config = load_study(args.scenario)
+    _check_out(args.out)
     try:
         result = run_study(scenario, config, args.runs, args.dist, args.out,
                            scheduler=args.scheduler, workers=args.workers,
@@ -554,12 +895,30 @@ def run(args: argparse.Namespace) -> int:
     except MonteCarloError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        plan = plan_study(args.out, fingerprint(scenario, config), args.runs, config.batch_size)
+        raise UserError(f"interrupted: {args.runs - plan.todo_runs} of {args.runs} runs are "
+                        f"done and kept in {args.out / 'batches'}; run the same command again "
+                        "to resume") from None
+    if result.removed:
+        print(f"removed {result.removed} batch files of another scenario or seed from "
+              f"{args.out / 'batches'}")
     if result.computed_runs:
         print(f"{scenario.name}: {result.computed_runs} runs of {scenario.days:g} d "
               f"({scenario.n_steps} steps of {scenario.step_s:g} s) in {result.seconds:.2f} s: "
-              f"{result.runs_per_second:.0f} runs/s")
+              f"{result.runs_per_second:.0f} runs/s"
+              + (f" ({result.runs - result.computed_runs} reused)"
+                 if result.computed_runs < result.runs else ""))
+        if result.worker_peak_rss and result.client_peak_rss:
+            print(f"peak memory (RSS): client {_megabytes(result.client_peak_rss)}, "
+                  f"workers up to {_megabytes(max(result.worker_peak_rss.values()))}")
     else:
         print(f"{scenario.name}: all {result.runs} runs already in {args.out / 'batches'}")
+    if result.clipped_runs:
+        detail = ", ".join(f"{name} {count} to [{VALID_RANGES[name][0]:g}, "
+                           f"{VALID_RANGES[name][1]:g}]" for name, count in result.clipped.items())
+        print(f"clipped to the valid range: {result.clipped_runs} of {result.runs} runs "
+              f"({detail}); see the clipped column of summary.csv")
     for path in result.paths.values():
         print(f"wrote {path}")
     return 0
