@@ -715,15 +715,15 @@ def run_study(scenario: Scenario, config: MonteCarloConfig, runs: int, fmu_dir: 
     binaries = Binaries.from_dist(fmu_dir)
     stamp = fingerprint(scenario, config)
     plan = plan_study(out_dir, stamp, runs, config.batch_size)
+    seconds = 0.0
+    worker_rss: dict[str, int] = {}
+    own = client is None and bool(plan.todo)
+    if own:
+        client = connect(scheduler, workers)  # before anything is removed: it may fail
     removed = len(plan.foreign)
     for path in plan.foreign:
         path.unlink()
-    seconds = 0.0
-    worker_rss: dict[str, int] = {}
     if plan.todo:
-        own = client is None
-        if own:
-            client = connect(scheduler, workers)
         bar = _Progress(runs, runs - plan.todo_runs, progress)
         futures: dict[Any, tuple[int, int]] = {}
         try:
