@@ -147,34 +147,65 @@ Dop853Status dop853_init(Dop853 *s, int n, double t0, const double *y0, double r
     return DOP853_OK;
 }
 
+/* Inlined into each caller with a constant dimension where the caller has one, so the loops
+ * over components unroll; zero coefficients of the tableau are skipped (a zero term adds
+ * nothing, so the sums are the same bits as the full ones). */
+#if defined(__GNUC__)
+#define DOP853_INLINE static inline __attribute__((always_inline))
+#else
+#define DOP853_INLINE static inline
+#endif
+/* Complete unrolling turns the tests of the constant tableau into nothing and keeps the
+ * sums in registers (both gcc and clang read this pragma). */
+#if defined(__GNUC__)
+#define DOP853_UNROLL _Pragma("GCC unroll 16")
+#else
+#define DOP853_UNROLL
+#endif
+
 /* ytmp = y + h * sum_{j < stage} A[stage][j] * K[j] */
-static void stage_point(int n, const double *y, double h, const double *a,
-                        double K[DOP853_NX][DOP853_MAX_DIM], int stage, double *ytmp)
+DOP853_INLINE void stage_point(int n, const double *y, double h, const double *a,
+                               double K[DOP853_NX][DOP853_MAX_DIM], int stage, double *ytmp)
 {
+    double acc[DOP853_MAX_DIM];
     int i, j;
     for (i = 0; i < n; ++i) {
-        double acc = 0.0;
-        for (j = 0; j < stage; ++j) {
-            acc += a[j] * K[j][i];
+        acc[i] = 0.0;
+    }
+    DOP853_UNROLL
+    for (j = 0; j < stage; ++j) {
+        const double c = a[j];
+        if (c != 0.0) {
+            for (i = 0; i < n; ++i) {
+                acc[i] += c * K[j][i];
+            }
         }
-        ytmp[i] = y[i] + h * acc;
+    }
+    for (i = 0; i < n; ++i) {
+        ytmp[i] = y[i] + h * acc[i];
     }
 }
 
-Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
+DOP853_INLINE int all_finite_n(int n, const double *v)
+{
+    int i, ok = 1;
+    for (i = 0; i < n; ++i) {
+        ok &= isfinite(v[i]) != 0;
+    }
+    return ok;
+}
+
+/* The step with the dimension as a parameter: dop853_step calls it with a literal 3 (the
+ * drift models) or 2 (the averaged equations) so that those get unrolled copies. */
+DOP853_INLINE Dop853Status step_n(Dop853 *s, Dop853Rhs rhs, const void *ctx, const int n)
 {
     double K[DOP853_NX][DOP853_MAX_DIM];
     double ytmp[DOP853_MAX_DIM], ynew[DOP853_MAX_DIM];
-    const double expo1 = 1.0 / 8.0 - DOP853_BETA * 0.2;
     const double facc1 = 1.0 / DOP853_FAC1, facc2 = 1.0 / DOP853_FAC2;
     double t, h;
-    int n, i, j, k, rejected = 0, n_trials_rejected = 0, last_nonfinite = 0;
+    int i, j, k, rejected = 0, n_trials_rejected = 0, last_nonfinite = 0;
 
-    if (!state_valid(s) || rhs == NULL) {
-        return DOP853_BAD_ARGUMENT;
-    }
-    n = s->n;
-    if (!all_finite(n, s->y) || !all_finite(n, s->f)) {
+    if (!all_finite_n(n, s->y) || !all_finite_n(n, s->f)) {
         return DOP853_NOT_FINITE;
     }
     t = s->t;
@@ -197,37 +228,48 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
         }
 
         /* the twelve stages (stage 0 = FSAL derivative) */
-        memcpy(K[0], s->f, (size_t)n * sizeof K[0][0]);
-        for (k = 1; k < DOP853_NS && finite; ++k) {
+        for (i = 0; i < n; ++i) {
+            K[0][i] = s->f[i];
+        }
+        DOP853_UNROLL
+        for (k = 1; k < DOP853_NS; ++k) {
             stage_point(n, s->y, h, dop853_A[k], K, k, ytmp);
             rhs(t + dop853_C[k] * h, ytmp, K[k], ctx);
             s->n_rhs++;
-            finite = all_finite(n, K[k]);
+            if (!all_finite_n(n, K[k])) {
+                finite = 0;
+                break;
+            }
         }
         if (finite) {
-            for (i = 0; i < n; ++i) {
-                double acc = 0.0;
-                for (j = 0; j < DOP853_NS; ++j) {
-                    acc += dop853_B[j] * K[j][i];
-                }
-                ynew[i] = s->y[i] + h * acc;
-            }
-            finite = all_finite(n, ynew);
+            stage_point(n, s->y, h, dop853_B, K, DOP853_NS, ynew);
+            finite = all_finite_n(n, ynew);
         }
 
         if (finite) {
             /* combined 5th/3rd-order error estimate (E5[12] = E3[12] = 0) */
+            double e5[DOP853_MAX_DIM], e3[DOP853_MAX_DIM];
+            for (i = 0; i < n; ++i) {
+                e5[i] = e3[i] = 0.0;
+            }
+            DOP853_UNROLL
+            for (j = 0; j < DOP853_NS; ++j) {
+                if (dop853_E5[j] != 0.0) {
+                    for (i = 0; i < n; ++i) {
+                        e5[i] += dop853_E5[j] * K[j][i];
+                    }
+                }
+                if (dop853_E3[j] != 0.0) {
+                    for (i = 0; i < n; ++i) {
+                        e3[i] += dop853_E3[j] * K[j][i];
+                    }
+                }
+            }
             for (i = 0; i < n; ++i) {
                 const double sk = s->atol + s->rtol * fmax(fabs(s->y[i]), fabs(ynew[i]));
-                double e5 = 0.0, e3 = 0.0;
-                for (j = 0; j < DOP853_NS; ++j) {
-                    e5 += dop853_E5[j] * K[j][i];
-                    e3 += dop853_E3[j] * K[j][i];
-                }
-                e5 = scaled(e5, sk);
-                e3 = scaled(e3, sk);
-                err5 += e5 * e5;
-                err3 += e3 * e3;
+                const double a5 = scaled(e5[i], sk), a3 = scaled(e3[i], sk);
+                err5 += a5 * a5;
+                err3 += a3 * a3;
             }
             deno = err5 + 0.01 * err3;
             if (deno <= 0.0) {
@@ -238,9 +280,9 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
                 err = HUGE_VAL;
             }
 
-            fac11 = pow(err, expo1);
-            fac = fac11 / pow(s->facold, DOP853_BETA); /* Lund stabilisation */
-            fac = fmax(facc2, fmin(facc1, fac / DOP853_SAFE));
+            /* err^(1/8): the order of the estimate; DOP853_BETA = 0, so no Lund term */
+            fac11 = sqrt(sqrt(sqrt(err)));
+            fac = fmax(facc2, fmin(facc1, fac11 / DOP853_SAFE));
             hnew = h / fac;
 
             if (err <= 1.0) {
@@ -248,7 +290,7 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
                  * deferred to dop853_prepare_dense */
                 rhs(t_new, ynew, K[DOP853_NS], ctx);
                 s->n_rhs++;
-                finite = all_finite(n, K[DOP853_NS]);
+                finite = all_finite_n(n, K[DOP853_NS]);
                 if (finite) {
                     for (i = 0; i < n; ++i) {
                         const double dy = ynew[i] - s->y[i];
@@ -257,11 +299,14 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
                         s->dense[1][i] = dy;
                         s->dense[2][i] = bspl;
                         s->dense[3][i] = dy - h * K[DOP853_NS][i] - bspl;
-                        for (j = 0; j <= DOP853_NS; ++j) {
-                            s->k_stage[j][i] = K[j][i];
-                        }
                         s->y[i] = ynew[i];
                         s->f[i] = K[DOP853_NS][i];
+                    }
+                    DOP853_UNROLL
+                    for (j = 0; j <= DOP853_NS; ++j) {
+                        for (i = 0; i < n; ++i) {
+                            s->k_stage[j][i] = K[j][i];
+                        }
                     }
                     s->facold = fmax(err, 1.0e-4);
                     s->t_old = t;
@@ -307,36 +352,77 @@ Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
     }
 }
 
-void dop853_prepare_dense(Dop853 *s, Dop853Rhs rhs, const void *ctx)
+Dop853Status dop853_step(Dop853 *s, Dop853Rhs rhs, const void *ctx)
 {
-    double ytmp[DOP853_MAX_DIM];
-    const double *y0;
-    double h, t0;
-    int n, i, j, k;
-
-    if (s == NULL || rhs == NULL || s->n < 1 || s->n > DOP853_MAX_DIM || !s->has_dense ||
-        s->dense_ready) {
-        return;
+    if (!state_valid(s) || rhs == NULL) {
+        return DOP853_BAD_ARGUMENT;
     }
-    n = s->n;
-    y0 = s->dense[0]; /* start value of the step */
-    h = s->h_step;
-    t0 = s->t_old;
+    switch (s->n) {
+    case 3:
+        return step_n(s, rhs, ctx, 3);
+    case 2:
+        return step_n(s, rhs, ctx, 2);
+    default:
+        return step_n(s, rhs, ctx, s->n);
+    }
+}
+
+DOP853_INLINE void prepare_dense_n(Dop853 *s, Dop853Rhs rhs, const void *ctx, const int n)
+{
+    double ytmp[DOP853_MAX_DIM], acc[4][DOP853_MAX_DIM];
+    const double *y0 = s->dense[0]; /* start value of the step */
+    const double h = s->h_step, t0 = s->t_old;
+    int i, j, k;
+
+    DOP853_UNROLL
+
     for (k = DOP853_NS + 1; k < DOP853_NX; ++k) {
         stage_point(n, y0, h, dop853_A[k], s->k_stage, k, ytmp);
         rhs(t0 + dop853_C[k] * h, ytmp, s->k_stage[k], ctx);
         s->n_rhs++;
     }
-    for (i = 0; i < n; ++i) {
+    DOP853_UNROLL
+    for (k = 0; k < 4; ++k) {
+        for (i = 0; i < n; ++i) {
+            acc[k][i] = 0.0;
+        }
+    }
+    DOP853_UNROLL
+    for (j = 0; j < DOP853_NX; ++j) {
+        DOP853_UNROLL
         for (k = 0; k < 4; ++k) {
-            double acc = 0.0;
-            for (j = 0; j < DOP853_NX; ++j) {
-                acc += dop853_D[k][j] * s->k_stage[j][i];
+            if (dop853_D[k][j] != 0.0) {
+                for (i = 0; i < n; ++i) {
+                    acc[k][i] += dop853_D[k][j] * s->k_stage[j][i];
+                }
             }
-            s->dense[4 + k][i] = h * acc;
+        }
+    }
+    DOP853_UNROLL
+    for (k = 0; k < 4; ++k) {
+        for (i = 0; i < n; ++i) {
+            s->dense[4 + k][i] = h * acc[k][i];
         }
     }
     s->dense_ready = 1;
+}
+
+void dop853_prepare_dense(Dop853 *s, Dop853Rhs rhs, const void *ctx)
+{
+    if (s == NULL || rhs == NULL || s->n < 1 || s->n > DOP853_MAX_DIM || !s->has_dense ||
+        s->dense_ready) {
+        return;
+    }
+    switch (s->n) {
+    case 3:
+        prepare_dense_n(s, rhs, ctx, 3);
+        break;
+    case 2:
+        prepare_dense_n(s, rhs, ctx, 2);
+        break;
+    default:
+        prepare_dense_n(s, rhs, ctx, s->n);
+    }
 }
 
 void dop853_dense(const Dop853 *s, double t, double *y_out)
