@@ -29,11 +29,19 @@ void drift_torque(const DriftField *field, const double up[3], const double k[3]
     for (int i = 0; i < 3; i++) m[i] = a * up_x_k[i] + b * (up[i] * kk - k[i] * c);
 }
 
+/* drift_torque written out on scalars (the same operations in the same order, so the same
+ * bits): it is called hundreds of thousands of times a run. */
 void drift_rhs(double tau, const double *k, double *dk_dtau, const void *ctx) {
     const DriftField *field = (const DriftField *)ctx;
-    double up[3];
-    drift_up(field, tau, up);
-    drift_torque(field, up, k, dk_dtau);
+    const double ux = field->cos_lat * cos(tau), uy = field->cos_lat * sin(tau), uz = field->sin_lat;
+    const double x = k[0], y = k[1], z = k[2];
+    const double c = x * ux + y * uy + z * uz;
+    const double a = field->m11 - 2.0 * field->m12 * c;
+    const double b = field->m21 - 2.0 * field->m22 * c;
+    const double kk = x * x + y * y + z * z;
+    dk_dtau[0] = a * (uy * z - uz * y) + b * (ux * kk - x * c);
+    dk_dtau[1] = a * (uz * x - ux * z) + b * (uy * kk - y * c);
+    dk_dtau[2] = a * (ux * y - uy * x) + b * (uz * kk - z * c);
 }
 
 void axis_from_angles(double rho, double sigma, double k[3]) {
