@@ -53,6 +53,7 @@ static double run_bare(double h, long n, double *k_end) {
     double sink = 0;
     for (long i = 1; i <= n; i++) {
         drift_propagator_sample(&p, EARTH_RATE * h * (double)i, &a);
+        drift_sample_geometry(&a);
         sink += a.k[0] + a.k[1] + a.k[2] + a.rho + a.sigma + a.drift_angle;
     }
     for (int j = 0; j < 3; j++) k_end[j] = a.k[j];

@@ -175,3 +175,38 @@ def test_damaged_serialized_state_is_refused(inst):
         inst.slave.deSerializeFMUstate(bytes(damaged))
     assert "checksum mismatch" in inst.log[-1].message
     inst.slave.freeFMUstate(state)
+
+
+def test_geometry_read_late_equals_geometry_read_every_step(ngdrift_fmu, tmp_path):
+    """rho, sigma and drift_angle are computed only when read: reading them after days of
+    steps that read k alone gives the bits of a run that read them at every step, and the
+    azimuth keeps counting its turns meanwhile (the axis here turns about xi3 in a day)."""
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+
+    unzipped = fmpy.extract(str(ngdrift_fmu), str(tmp_path / "unzipped"))
+    md = fmpy.read_model_description(str(ngdrift_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    names = ["k_x", "k_y", "k_z", "rho", "sigma", "drift_angle"]
+
+    def run(read_every_step: bool) -> list[float]:
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="late")
+        slave.instantiate()
+        # near the pole, so that the drift carries the axis round xi3
+        slave.setReal([vr["rho0"], vr["m21"], vr["m22"]], [0.02, 0.03, -0.01])
+        slave.setupExperiment(tolerance=1e-10)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        values = []
+        for i in range(240):
+            slave.doStep(i * 1800.0, 1800.0)
+            wanted = names if read_every_step or i == 239 else names[:3]
+            values = slave.getReal([vr[n] for n in wanted])
+        slave.terminate()
+        slave.freeInstance()
+        return list(values)
+
+    every, late = run(True), run(False)
+    assert every == late
+    assert abs(every[4]) > 2 * math.pi  # sigma went round at least once: turns were counted

@@ -11,17 +11,33 @@
 #include "dop853.h"
 #include "drift_field.h"
 
+/* Where the continuous azimuth of a point comes from: explicitly (the initial azimuth, or
+ * the last defined one while the axis is on a pole, where atan2 means nothing), or as
+ * atan2(k_y, k_x) + 2 pi turns. Counting turns per step is a few comparisons, where
+ * unwrapping each step's azimuth would cost an atan2. */
+typedef struct {
+    double xy[2];   /* k_x, k_y of the point */
+    double turns;   /* whole turns, when not explicit */
+    double sigma;   /* the azimuth itself, when explicit */
+    int is_explicit;
+} AzimuthAnchor;
+
 typedef struct {
     DriftField field;
     Dop853 ode;
     double k0[3];
-    double sigma_step_start, sigma_step_end; /* unwrapped azimuth at ode.t_old and ode.t */
+    AzimuthAnchor step_start, step_end; /* at ode.t_old and ode.t */
 } DriftPropagator;
 
+/* A sample: the axis, and what its geometry needs (drift_sample_geometry computes it only
+ * when it is wanted; the sample is plain data and stays valid after later steps). */
 typedef struct {
     double k[3];        /* unit axis in the inertial frame */
-    double rho, sigma;  /* polar distance, continuous azimuth */
-    double drift_angle; /* great-circle angle from the initial axis */
+    double rho, sigma;  /* polar distance, continuous azimuth (by drift_sample_geometry) */
+    double drift_angle; /* great-circle angle from the initial axis (by drift_sample_geometry) */
+    double k0[3];       /* the initial axis */
+    AzimuthAnchor anchor; /* the azimuth of a nearby point (the start of the step) */
+    int initial;        /* at the initial point: sigma is sigma0, the drift angle 0 */
 } AxisSample;
 
 /* hmax bounds the step in tau so the error estimate never spans a day unseen. */
@@ -44,7 +60,9 @@ double drift_usable_tolerance(double requested, char *note, size_t size);
 
 Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
                                    double tolerance);
-/* The axis at tau >= the last requested tau. */
+/* The axis at tau >= the last requested tau (out->k and what the geometry needs). */
 Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out);
+/* rho, sigma and drift_angle of a sample from its k: two atan2, a hypot and a cross product. */
+void drift_sample_geometry(AxisSample *a);
 
 #endif

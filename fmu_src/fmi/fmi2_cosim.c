@@ -380,6 +380,10 @@ static fmi2Status refresh_initial_outputs(Instance *inst) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     ENTER(GetReal, ALLOWED_Get);
     inst->s.values.real[R_time] = inst->s.time; /* the independent variable */
+    if (nvr > 0 && vr && value) {
+        ModelStatus status = model_prepare_reals(&inst->s.model, &inst->s.values, vr, nvr, &inst->model_env);
+        if (status == MODEL_ERROR) return from_model(inst, status);
+    }
     GET_VALUES("fmi2GetReal", VT_REAL, real, AS_IS);
 }
 

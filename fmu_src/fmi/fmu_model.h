@@ -61,6 +61,11 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
 ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end,
                           const ModelEnv *env);
 
+/* Called by fmi2GetReal before it reads vr[0..nvr-1] (not yet checked): outputs that cost
+ * more than they are read may be left stale by model_do_step and computed here. */
+ModelStatus model_prepare_reals(ModelState *state, ModelValues *values, const unsigned int *vr, size_t nvr,
+                                const ModelEnv *env);
+
 /* Refreshes outputs that depend on inputs set after the last step (direct feedthrough). */
 ModelStatus model_update_outputs(ModelState *state, ModelValues *values, const ModelEnv *env);
 

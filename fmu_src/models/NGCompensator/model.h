@@ -14,6 +14,7 @@ typedef struct {
     DriftPropagator numerical;    /* method 4 */
     double sigma_hat;             /* last predicted azimuth (method 0 and continuity) */
     int pole_reported;            /* the singular-at-the-pole note of method 2 was logged */
+    int derived_stale;            /* rho_hat and residual not yet computed for the current values */
 } ModelState;
 
 #endif

@@ -22,13 +22,17 @@ static void update_residual(ModelValues *v) {
     v->real[R_residual] = great_circle_angle(measured, predicted);
 }
 
+static void write_derived(ModelValues *v) {
+    const double k[3] = {v->real[R_k_hat_x], v->real[R_k_hat_y], v->real[R_k_hat_z]};
+    v->real[R_rho_hat] = axis_polar_distance(k);
+    update_residual(v);
+}
+
 static void write_prediction(ModelValues *v, const double k[3], double sigma) {
     v->real[R_k_hat_x] = k[0];
     v->real[R_k_hat_y] = k[1];
     v->real[R_k_hat_z] = k[2];
-    v->real[R_rho_hat] = axis_polar_distance(k);
     v->real[R_sigma_hat] = sigma;
-    update_residual(v);
 }
 
 static void write_regime(ModelValues *v, const FirstApproximation *fa) {
@@ -45,6 +49,7 @@ ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env) {
     double k0[3];
     axis_from_angles(p.rho0, p.sigma0, k0);
     write_prediction(values, k0, p.sigma0);
+    write_derived(values);
     write_regime(values, &fa);
     return MODEL_OK;
 }
@@ -67,6 +72,7 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
     state->start_time = start_time;
     state->sigma_hat = p.sigma0;
     state->pole_reported = 0;
+    state->derived_stale = 0;
     first_approximation_init(&state->first, &p);
     Dop853Status status = DOP853_OK;
     if (state->method == COMPENSATIONMETHOD_SECOND) {
@@ -115,6 +121,7 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
     case COMPENSATIONMETHOD_NUMERICAL: {
         AxisSample a;
         status = drift_propagator_sample(&state->numerical, tau, &a);
+        if (status == DOP853_OK) drift_sample_geometry(&a);
         for (int i = 0; i < 3; i++) k[i] = a.k[i];
         sigma = a.sigma;
         break;
@@ -131,11 +138,28 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
     }
     state->sigma_hat = sigma;
     write_prediction(values, k, sigma);
+    state->derived_stale = 1; /* rho_hat and residual when they are read */
+    return MODEL_OK;
+}
+
+ModelStatus model_prepare_reals(ModelState *state, ModelValues *values, const unsigned int *vr, size_t nvr,
+                                const ModelEnv *env) {
+    (void)env;
+    if (!state->derived_stale) return MODEL_OK;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == VR_rho_hat || vr[i] == VR_residual) {
+            write_derived(values);
+            state->derived_stale = 0;
+            break;
+        }
+    }
     return MODEL_OK;
 }
 
 ModelStatus model_update_outputs(ModelState *state, ModelValues *values, const ModelEnv *env) {
-    (void)state, (void)env;
-    update_residual(values); /* the inputs are the measurement at the current communication point */
+    (void)values, (void)env;
+    /* the inputs are the measurement at the current communication point: the residual
+     * follows them when it is read */
+    state->derived_stale = 1;
     return MODEL_OK;
 }

@@ -8,6 +8,8 @@ typedef struct {
     DriftPropagator propagator;
     double earth_rate; /* rad/s */
     double start_time; /* s */
+    AxisSample sample; /* at the current communication point */
+    int geometry_stale; /* rho, sigma, drift_angle not yet computed from sample */
 } ModelState;
 
 #endif

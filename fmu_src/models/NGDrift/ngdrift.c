@@ -4,11 +4,14 @@
 
 #include "fmu_model.h"
 
-static void write_outputs(ModelValues *v, const AxisSample *a) {
+static void write_axis(ModelValues *v, const AxisSample *a) {
     v->real[R_k_x] = a->k[0];
     v->real[R_k_y] = a->k[1];
     v->real[R_k_z] = a->k[2];
     v->real[R_mu] = a->k[2];
+}
+
+static void write_geometry(ModelValues *v, const AxisSample *a) {
     v->real[R_rho] = a->rho;
     v->real[R_sigma] = a->sigma;
     v->real[R_drift_angle] = a->drift_angle;
@@ -25,7 +28,8 @@ ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env) {
     a.rho = values->real[R_rho0];
     a.sigma = values->real[R_sigma0];
     a.drift_angle = 0.0;
-    write_outputs(values, &a);
+    write_axis(values, &a);
+    write_geometry(values, &a);
     return MODEL_OK;
 }
 
@@ -43,6 +47,7 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
     }
     state->earth_rate = values->real[R_earth_rate];
     state->start_time = start_time;
+    state->geometry_stale = 0;
     DriftField field;
     field_from_values(values, &field);
     Dop853Status status = drift_propagator_init(&state->propagator, &field, values->real[R_rho0],
@@ -69,7 +74,25 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
         env->log(env, MODEL_LOG_ERROR, text);
         return MODEL_ERROR;
     }
-    write_outputs(values, &a);
+    /* the geometry is computed when it is read (most importers read k only) */
+    write_axis(values, &a);
+    state->sample = a;
+    state->geometry_stale = 1;
+    return MODEL_OK;
+}
+
+ModelStatus model_prepare_reals(ModelState *state, ModelValues *values, const unsigned int *vr, size_t nvr,
+                                const ModelEnv *env) {
+    (void)env;
+    if (!state->geometry_stale) return MODEL_OK;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == VR_rho || vr[i] == VR_sigma || vr[i] == VR_drift_angle) {
+            drift_sample_geometry(&state->sample);
+            write_geometry(values, &state->sample);
+            state->geometry_stale = 0;
+            break;
+        }
+    }
     return MODEL_OK;
 }
 
