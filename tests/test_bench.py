@@ -54,3 +54,37 @@ def test_fmpy_vs_driver_runs_both(ngdrift_fmu):
     assert "numpy/C" in table
     assert "2.00" in table
     assert "fmpy.simulate_fmu" in table
+
+
+def test_c_peers_meet_every_target_and_the_fmu_path_is_the_propagator():
+    from ngfmu.reports.bench import PEER_METHODS, c_peers, format_peers
+
+    result = c_peers(repeats=1)
+    rows = result["rows"]
+    targets = sorted({row["target"] for row in rows}, reverse=True)
+    assert targets == [1e-3, 1e-5, 1e-7]
+    methods = {row["method"] for row in rows}
+    expected = set(PEER_METHODS)
+    for name, prefix in (("gsl", "gsl_"), ("cvode", "cvode_")):
+        if name in result["skipped"]:
+            expected -= {m for m in expected if m.startswith(prefix)}
+    assert methods == expected
+    # the reference is checked by an independent integrator when GSL is there
+    if "gsl" not in result["skipped"]:
+        assert result["reference_check"] < 1e-8
+    for target in targets:
+        here = {row["method"]: row for row in rows if row["target"] == target}
+        for row in here.values():
+            if not row.get("missed"):
+                assert row["error"] <= target
+                assert row["us"] > 0
+        # the FMU calls the propagator: the same tolerance, the same error to the digit
+        for key in ("tol", "error"):
+            assert here["fmu_k"][key] == here["propagator"][key] == here["dop853"][key]
+        assert here["propagator"]["rhs"] == here["dop853"]["rhs"] > 0
+        floor = result["floors"][target]
+        assert floor["rhs"] == min(row["rhs"] for row in here.values()
+                                   if not row.get("missed") and row["rhs"] > 0)
+    table = format_peers(result)
+    assert "accuracy target 1e-05 arcsec" in table
+    assert "floor" in table

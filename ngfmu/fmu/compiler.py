@@ -40,12 +40,12 @@ def compiler() -> str:
 
 
 def _compile(sources_dir: Path, c_files: Sequence[str], output: Path,
-             flags: Sequence[str]) -> Path:
+             flags: Sequence[str], libraries: Sequence[str] = ()) -> Path:
     output.parent.mkdir(parents=True, exist_ok=True)
     command = [
         compiler(), "-std=c99", "-O2", *WARNINGS, *flags, "-I", str(sources_dir),
         "-I", str(fmi_headers_dir()), *(str(sources_dir / name) for name in c_files),
-        "-o", str(output), "-lm",
+        "-o", str(output), *libraries, "-lm",
     ]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     if result.returncode != 0:
@@ -76,7 +76,17 @@ def sanitizers_unavailable(workdir: Path) -> str | None:
 
 
 def compile_executable(sources_dir: Path, c_files: Sequence[str], output: Path,
-                       extra_flags: Sequence[str] = ()) -> Path:
+                       extra_flags: Sequence[str] = (), libraries: Sequence[str] = ()) -> Path:
     """Compile a test or benchmark program from ``c_files`` (names in ``sources_dir`` or
-    absolute paths) with the FMU's warnings and headers."""
-    return _compile(sources_dir, c_files, output, extra_flags)
+    absolute paths) with the FMU's warnings and headers, linked with ``libraries``
+    (``-l`` options, placed after the sources)."""
+    return _compile(sources_dir, c_files, output, extra_flags, libraries)
+
+
+def links(program: str, libraries: Sequence[str], workdir: Path) -> bool:
+    """Whether the C ``program`` text compiles and links with ``libraries`` here."""
+    source = workdir / "link_probe.c"
+    source.write_text(program)
+    result = subprocess.run([compiler(), "-std=c99", str(source), "-o", str(workdir / "link_probe"),
+                             *libraries, "-lm"], capture_output=True, text=True, check=False)
+    return result.returncode == 0

@@ -5,7 +5,9 @@ reference, each at the loosest tolerance of a common ladder that keeps its great
 error to a tighter reference within the accuracy target.
 ``compensator_numpy_costs``: the numpy prediction methods 1-3 per output time, beside
 the C costs of ``compensator_costs``.  ``fmpy_vs_driver``: the same 30-day hourly NGDrift
-run through ``fmpy.simulate_fmu`` and through the reused lean driver.
+run through ``fmpy.simulate_fmu`` and through the reused lean driver.  ``c_peers``: NGDrift
+against GSL (rk8pd, rkf45) and SUNDIALS CVODE (Adams, BDF) on the same right-hand side at
+equal accuracy (benchmarks/bench_peers.c).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ngfmu.fmu.build import REPO_ROOT, stage_sources
-from ngfmu.fmu.compiler import compile_executable
+from ngfmu.fmu.compiler import compile_executable, links
 from ngfmu.fmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC, ModelSpec
 from ngfmu.models.compensation import EARTH_RATE, predict_axis
 from ngfmu.models.reference import DriftParameters, great_circle_angle, simulate_vector
@@ -92,7 +94,8 @@ def drift_vs_scipy(fmu: Path, days: float = 30.0, output_interval: float = 3600.
 
 
 def _run_c_benchmark(spec: ModelSpec, program: str, args: Sequence[str],
-                     c_files: Sequence[str] | None = None) -> str:
+                     c_files: Sequence[str] | None = None, flags: Sequence[str] = (),
+                     libraries: Sequence[str] = ()) -> str:
     """Compile benchmarks/<program>.c with ``spec``'s staged sources (all of them, or
     ``c_files`` of them) and return what it prints."""
     with tempfile.TemporaryDirectory(prefix="ngfmu-bench-") as tmp:
@@ -100,7 +103,8 @@ def _run_c_benchmark(spec: ModelSpec, program: str, args: Sequence[str],
         staged = stage_sources(spec, sources)
         executable = compile_executable(
             sources, [*(staged if c_files is None else c_files),
-                      str(REPO_ROOT / "benchmarks" / f"{program}.c")], Path(tmp) / program)
+                      str(REPO_ROOT / "benchmarks" / f"{program}.c")], Path(tmp) / program,
+            flags, libraries)
         return subprocess.run([str(executable), *args], capture_output=True, text=True,
                               check=True).stdout
 
@@ -178,6 +182,124 @@ def fmpy_vs_driver(fmu: Path, days: float = 30.0, output_interval: float = 3600.
             if k_fmpy.shape == k_driver.shape else float("nan")}
 
 
+GSL_LIBRARIES = ("-lgsl", "-lgslcblas")
+CVODE_LIBRARIES = ("-lsundials_cvode", "-lsundials_nvecserial", "-lsundials_sunmatrixdense",
+                   "-lsundials_sunlinsoldense", "-lsundials_sunnonlinsolfixedpoint")
+_GSL_PROBE = ("#include <gsl/gsl_odeiv2.h>\n"
+              "int main(void) { return gsl_odeiv2_step_rk8pd == 0; }\n")
+_CVODE_PROBE = ("#include <cvode/cvode.h>\n#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>\n"
+                "#include <sunlinsol/sunlinsol_dense.h>\n#include <nvector/nvector_serial.h>\n"
+                "int main(void) { return CVodeCreate(CV_BDF, 0) != 0; }\n")
+PEER_METHODS = {
+    "fmu_k": "NGDrift FMU: fmi2DoStep + fmi2GetReal(k)",
+    "fmu_all": "NGDrift FMU, reading all outputs",
+    "propagator": "project propagator loop (rho, sigma, angle)",
+    "dop853": "project DOP853, bare loop",
+    "gsl_rk8pd": "GSL rk8pd",
+    "gsl_rkf45": "GSL rkf45",
+    "cvode_adams": "CVODE Adams",
+    "cvode_bdf": "CVODE BDF",
+}
+PEERS = ("gsl_rk8pd", "gsl_rkf45", "cvode_adams", "cvode_bdf")
+
+
+def c_peers(repeats: int = 51) -> dict[str, object]:
+    """NGDrift against GSL rk8pd/rkf45 and CVODE Adams/BDF at equal accuracy (30 days,
+    hourly outputs, benchmarks/bench_peers.c), every integrator on ``drift_rhs``.
+
+    For each accuracy target (1e-3, 1e-5, 1e-7 arcsec) every method runs at the loosest
+    tolerance of a common ladder (four per decade) that meets the target against a
+    reference at 1e-15; the chosen runs are timed in ``repeats`` interleaved repetitions
+    (medians, microseconds). A library that does not compile and link here (Debian:
+    libgsl-dev, libsundials-dev) is skipped with a note. Returns ``rows`` (one per target
+    and method), ``rhs_ns`` (one call of drift_rhs), ``floors`` (per target: the fewest
+    RHS calls of any method times ``rhs_ns``), ``skipped`` and ``reference_check``.
+    """
+    flags: list[str] = []
+    libraries: list[str] = []
+    skipped = []
+    with tempfile.TemporaryDirectory(prefix="ngfmu-probe-") as tmp:
+        for name, macro, probe, libs in (("gsl", "NGFMU_HAVE_GSL", _GSL_PROBE, GSL_LIBRARIES),
+                                         ("cvode", "NGFMU_HAVE_CVODE", _CVODE_PROBE,
+                                          CVODE_LIBRARIES)):
+            if links(probe, libs, Path(tmp)):
+                flags.append(f"-D{macro}")
+                libraries += libs
+            else:
+                skipped.append(name)
+    output = _run_c_benchmark(NGDRIFT, "bench_peers", [str(repeats)], flags=flags,
+                              libraries=libraries)
+    rows = []
+    for line in output.splitlines():
+        if not line.startswith("target="):
+            continue
+        row: dict[str, object] = {}
+        for key, value in (item.split("=", 1) for item in line.split()):
+            row[key] = value if key == "method" else float(value)
+        rows.append(row)
+    rhs = _key_values(output, "rhs_ns=")[0]
+    check = _key_values(output, "reference_check=")
+    floors = {}
+    for target in sorted({float(str(r["target"])) for r in rows}, reverse=True):
+        counts = [float(str(r["rhs"])) for r in rows
+                  if r["target"] == target and not r.get("missed") and float(str(r["rhs"])) > 0]
+        floors[target] = {"rhs": min(counts), "us": min(counts) * rhs["rhs_ns"] * 1e-3}
+    return {"rows": rows, "rhs_ns": rhs["rhs_ns"], "rhs_q1": rhs["rhs_q1"],
+            "rhs_q3": rhs["rhs_q3"], "floors": floors, "skipped": skipped,
+            "reference_check": check[0]["reference_check"] if check else None,
+            "repeats": repeats}
+
+
+def format_peers(result: dict[str, object]) -> str:
+    """The table of :func:`c_peers`: per target, each method's tolerance, error, RHS calls
+    and median time, its ratio to the FMU path, and the floor."""
+    rows = result["rows"]
+    floors = result["floors"]
+    assert isinstance(rows, list)
+    assert isinstance(floors, dict)
+    lines = [f"NGDrift against C integrators on the same drift_rhs, 30 days, hourly outputs, "
+             f"m = (0.012, -0.007, 0.009, 0.011), latitude 41 deg, rho0 37 deg "
+             f"(medians of {result['repeats']} interleaved runs, q1-q3)",
+             f"one drift_rhs call: {result['rhs_ns']:.1f} ns ({result['rhs_q1']:.1f}-"
+             f"{result['rhs_q3']:.1f})"]
+    if result.get("reference_check") is not None:
+        lines.append(f"reference (DOP853 at 1e-15) against GSL rk8pd at 1e-14: "
+                     f"{result['reference_check']:.1e} arcsec")
+    for name in result.get("skipped") or []:
+        lines.append(f"skipped {name}: its library does not compile and link here "
+                     f"(Debian: {'libgsl-dev' if name == 'gsl' else 'libsundials-dev'})")
+    for target in sorted(floors, reverse=True):
+        here = {str(r["method"]): r for r in rows if r["target"] == target}
+        fmu = here.get("fmu_k")
+        lines += ["", f"accuracy target {target:g} arcsec",
+                  f"{'method':45s} {'tolerance':>9s} {'error':>9s} {'RHS':>6s} "
+                  f"{'time (us)':>10s} {'q1-q3':>15s} {'/FMU':>6s}"]
+        for key, label in PEER_METHODS.items():
+            row = here.get(key)
+            if row is None:
+                continue
+            if row.get("missed"):
+                lines.append(f"{label:45s} misses the target at every tolerance of the ladder")
+                continue
+            ratio = (float(str(row["us"])) / float(str(fmu["us"]))
+                     if fmu and not fmu.get("missed") else float("nan"))
+            rhs = f"{row['rhs']:6.0f}" if float(str(row["rhs"])) > 0 else f"{'':6s}"
+            lines.append(f"{label:45s} {row['tol']:9.2e} {row['error']:9.2e} {rhs} "
+                         f"{row['us']:10.1f} {row['q1']:7.1f}-{row['q3']:<7.1f} {ratio:6.2f}")
+        floor = floors[target]
+        peers = [here[p] for p in PEERS if p in here and not here[p].get("missed")]
+        text = (f"floor {floor['rhs']:.0f} RHS x {result['rhs_ns']:.1f} ns = "
+                f"{floor['us']:.1f} us")
+        if fmu and not fmu.get("missed"):
+            text += f"; FMU / floor {float(str(fmu['us'])) / floor['us']:.2f}"
+            if peers:
+                best = min(peers, key=lambda r: float(str(r["us"])))
+                text += (f"; fastest peer ({PEER_METHODS[str(best['method'])]}) / FMU "
+                         f"{float(str(best['us'])) / float(str(fmu['us'])):.2f}")
+        lines.append(text)
+    return "\n".join(lines)
+
+
 def format_table(result: dict[str, object]) -> str:
     """A plain-text table of :func:`drift_vs_scipy`'s figures."""
     lines = [str(result["benchmark"]),
@@ -220,6 +342,9 @@ def format_table(result: dict[str, object]) -> str:
                   f"{'fmpy (ms)':>10s} {'driver (ms)':>11s} {'ratio':>6s} {'max diff':>9s}",
                   f"{versus['fmpy_s'] * 1e3:10.2f} {versus['driver_s'] * 1e3:11.2f} "
                   f"{versus['ratio']:6.1f} {versus['max_diff']:9.1e}"]
+    peers = result.get("c_peers")
+    if isinstance(peers, dict):
+        lines += ["", format_peers(peers)]
     return "\n".join(lines)
 
 
@@ -230,6 +355,7 @@ def run(fmu: Path, json_path: Path | None = None) -> str:
     result["compensator_costs"] = compensator_costs()
     result["compensator_numpy_costs"] = compensator_numpy_costs()
     result["fmpy_vs_driver"] = fmpy_vs_driver(fmu)
+    result["c_peers"] = c_peers()
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")
