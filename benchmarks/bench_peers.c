@@ -268,23 +268,27 @@ static void quartiles(double *v, int n, double q[3]) {
     q[2] = v[(3 * n) / 4];
 }
 
-/* Median ns of one drift_rhs call, over arguments that vary as in an integration. */
+/* Median ns of one drift_rhs call, over arguments that vary as in an integration, each call
+ * taking the previous one's result (as the stages of a step do). Timed in short chunks, as
+ * short as the integrations, so that a shared machine's preemptions fall out of the median. */
 static void rhs_cost(const Problem *problem, int repeats, double q[3]) {
-    enum { CALLS = 200000 };
-    double samples[MAX_REPEATS], y[3], dy[3], sink = 0.0;
+    enum { CALLS = 2000, CHUNKS = 20 };
+    static double samples[MAX_REPEATS * CHUNKS];
+    double y[3], dy[3], sink = 0.0;
+    int n = 0;
     initial_axis(y);
-    for (int r = 0; r < repeats; r++) {
+    for (int r = 0; r < repeats * CHUNKS; r++) {
         const double start = now();
         for (int i = 0; i < CALLS; i++) {
-            drift_rhs(1e-3 * (double)i, y, dy, &problem->field);
+            drift_rhs(1e-3 * (double)(r * CALLS + i), y, dy, &problem->field);
             y[0] += 1e-9 * dy[0];
             y[1] += 1e-9 * dy[1];
             y[2] += 1e-9 * dy[2];
         }
-        samples[r] = (now() - start) * 1e9 / CALLS;
+        samples[n++] = (now() - start) * 1e9 / CALLS;
         sink += y[0];
     }
-    quartiles(samples, repeats, q);
+    quartiles(samples, n, q);
     if (sink == 12345.0) printf("sink\n");
 }
 
