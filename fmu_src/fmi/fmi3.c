@@ -453,6 +453,12 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
     ENTER(GetFloat64, READABLE);
     inst->s.values.real[R_time] = inst->s.time; /* the independent variable */
+    if (nValueReferences > 0 && valueReferences && values) {
+        /* outputs the model computes only when read (NGDrift's geometry) */
+        ModelStatus status = model_prepare_reals(&inst->s.model, &inst->s.values, valueReferences,
+                                                 nValueReferences, &inst->model_env);
+        if (status == MODEL_ERROR) return from_model(inst, status);
+    }
     GET_VALUES("fmi3GetFloat64", K_FLOAT64, inst->s.values.real[v->slot]);
 }
 
