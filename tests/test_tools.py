@@ -59,6 +59,12 @@ GENERATED: dict[str, tuple[str, str]] = {
         "tests/test_regression.py::test_simulate_fmu_matches_reference"),
     "tests/references/NGCompensator/NGCompensator_in.csv": (
         "tools/make_references.py", "tests/test_regression.py::test_references_are_consistent"),
+    "tests/references/NGDrift/NGDrift_start.opt": (
+        "tools/make_references.py",
+        "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
+    "tests/references/NGCompensator/NGCompensator_start.opt": (
+        "tools/make_references.py",
+        "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
 }
 """Committed file: (its generator, the test that keeps it in step with the generator)."""
 
@@ -181,3 +187,7 @@ def test_reference_texts_are_those_of_the_generator():
         assert header.split(",") == ["time", *make.outputs(model)], model
     inputs = (REFERENCES / "NGCompensator" / "NGCompensator_in.csv").read_text()
     assert inputs.split("\n", 1)[0].split(",") == ["time", *make.INPUTS]
+    for model, parameters in (("NGDrift", make.DRIFT_PARAMETERS),
+                              ("NGCompensator", make.COMPENSATOR_PARAMETERS)):
+        assert (REFERENCES / model / f"{model}_start.opt").read_text() == \
+            make.start_text(parameters), model
