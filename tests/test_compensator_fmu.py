@@ -31,7 +31,18 @@ CASES = {
                           rho0=50 * DEG, sigma0=0.0),
     "starts-at-pole": dict(m11=0.01, m12=0.01, m21=0.01, m22=-0.01, latitude=20 * DEG,
                            rho0=0.0, sigma0=0.0),
+    "leaves-the-pole": dict(m11=0.01, m12=-0.01, m21=-0.02, m22=0.005, latitude=30 * DEG,
+                            rho0=3 * DEG, sigma0=1.0),
 }
+#: (case, method, number, limit rad) of the twin comparison. The improved method is left out
+#: at "starts-at-pole": (3.2) divides by nu-bar, which stays 0 there, so the prediction is
+#: undefined at every time (the FMU's finite answer and its one log message there are
+#: tested below); "leaves-the-pole" compares it 3 deg from the pole instead, where 1/nu-bar
+#: is 19.
+TWIN_CASES = [(case, method, number, limit) for case in sorted(CASES)
+              for method, number, limit in (("first", 1, 1e-11), ("improved", 2, 1e-11),
+                                            ("second", 3, 1e-9))
+              if (case, method) != ("starts-at-pole", "improved")]
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +67,7 @@ def predict(compensator, parameters, method, days=30.0, step=3600.0):
     return result, axis(result, HAT)
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
-@pytest.mark.parametrize(("method", "number", "limit"), [
-    ("first", 1, 1e-11), ("improved", 2, 1e-11), ("second", 3, 1e-9)])
+@pytest.mark.parametrize(("case", "method", "number", "limit"), TWIN_CASES)
 def test_fmu_method_equals_numpy_twin(compensator, case, method, number, limit):
     parameters = CASES[case]
     result, k_hat = predict(compensator, parameters, method)
@@ -70,8 +79,6 @@ def test_fmu_method_equals_numpy_twin(compensator, case, method, number, limit):
         # (3.2) divides by nu-bar: near a pole it amplifies rounding (the C closed form is
         # checked there against 50-digit arithmetic in test_first_approximation_c.py)
         compared &= np.hypot(twin[:, 0], twin[:, 1]) > 1e-3
-        if not compared.any():
-            pytest.skip("the improved first approximation is undefined on the pole")
     assert compared.sum() > 24
     assert great_circle_angle(k_hat[compared], twin[compared]).max() <= limit
     assert np.isfinite(k_hat).all()
@@ -207,7 +214,9 @@ def test_error_orders(compensator, drift, method, order):
     small = _grid_errors(compensator, drift, method, 0.003, days=(1,))[1]
     large = _grid_errors(compensator, drift, method, 0.01, days=(1,))[1]
     measured = math.log(large / small) / math.log(0.01 / 0.003)
-    assert measured == pytest.approx(order, abs=0.25)
+    # measured 1.01, 1.98, 3.04; a wrong O(m^2) term of method 3 gives 2 (mixed-sign cases:
+    # test_compensator_vs_full_model.py)
+    assert measured == pytest.approx(order, abs=0.1)
 
 
 @pytest.mark.parametrize("expected", [1, 2, 3, 4])
