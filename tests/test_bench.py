@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from ngfmu.fmu.variables import RAD_TO_ARCSEC
 from ngfmu.reports.bench import fmi_overhead
+
+#: rad: the largest angle of methods 1, 2, 3 to the full model over the benchmark's 30 days
+#: (all four coefficients 0.01, latitude 45 deg, rho0 50 deg), as measured.
+MEASURED_ANGLE_TO_4 = {1: 1.01e-2, 2: 5.69e-3, 3: 5.32e-5}
 
 
 def test_fmi_overhead_driver_agrees_with_bare_loop():
@@ -21,7 +26,8 @@ def test_compensator_cost_driver_runs_every_method():
     rows = {int(row["method"]): row for row in compensator_costs(repeats=1)}
     assert sorted(rows) == [1, 2, 3, 4]
     assert rows[4]["max_angle_to_4"] == 0.0
-    assert rows[3]["max_angle_to_4"] < 1e-3  # second order tracks the full model
+    for method, measured in MEASURED_ANGLE_TO_4.items():  # each tracks the full model
+        assert rows[method]["max_angle_to_4"] <= 1.25 * measured + 0.5 / RAD_TO_ARCSEC
     assert all(row["outputs"] == 720 and row["ns_per_output"] > 0 for row in rows.values())
 
 
