@@ -141,3 +141,13 @@ def test_references_are_consistent() -> None:
     for meas, axis in zip(("k_meas_x", "k_meas_y", "k_meas_z"), ("k_x", "k_y", "k_z"),
                           strict=True):
         np.testing.assert_array_equal(inputs[meas], drift[axis])
+
+
+def test_references_pass_the_checks_of_make_references(capsys) -> None:
+    """The committed files still pass what make_references checked before writing them:
+    NGDrift against scipy, NGCompensator against its Python twin and the full model."""
+    drift = read_csv(REFERENCES / "NGDrift" / "NGDrift_ref.csv")
+    comp = read_csv(REFERENCES / "NGCompensator" / "NGCompensator_ref.csv")
+    inputs = read_csv(REFERENCES / "NGCompensator" / "NGCompensator_in.csv")
+    assert CASE.check_drift(drift) + CASE.check_compensator(comp, inputs) == []
+    assert "k_hat against NGDrift's k" in capsys.readouterr().out

@@ -18,7 +18,12 @@ and the script refuses (exit status 1, nothing written) if a check fails:
   ``ngfmu.models.compensation.second_order_approximation``: great-circle angle of k_hat <= 1e-9
   rad, rho_hat and sigma_hat (mod 2 pi) <= 1e-9 rad, regime and mu_star as
   ``ngfmu.models.compensation.regime`` / ``mu_star`` / ``limit_mu``; and its residual against
-  ``great_circle_angle`` of the inputs and the prediction with fmpy's timing (below).
+  ``great_circle_angle`` of the inputs and the prediction with fmpy's timing (below);
+* NGCompensator's k_hat against the full model, NGDrift's k on the same grid (checked above
+  against scipy): the method-3 error, 25.6 arcsec at most over the 3 days, within
+  ``LIMIT_FULL_MODEL`` (1.25 times that + 0.5 arcsec). The Python twin shares the
+  derivation of the C: a wrong term in both passes the check against it, not this one
+  (swapping 3 m11 m22 + m12 m21 for m11 m22 + 3 m12 m21 in W gives 1816 arcsec).
 
 Timing of the inputs (fmpy, Co-Simulation): fmpy applies the inputs of time t_i before
 ``fmi2DoStep(t_i, h)`` and records the outputs after it, at t_{i+1} = t_i + h. The FMU's
@@ -43,7 +48,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ngfmu.fmu.variables import MODELS  # noqa: E402
+from ngfmu.fmu.variables import MODELS, RAD_TO_ARCSEC  # noqa: E402
 from ngfmu.models import compensation  # noqa: E402
 from ngfmu.models.reference import DriftParameters, great_circle_angle, simulate_vector  # noqa: E402
 
@@ -70,6 +75,8 @@ LIMIT_INDEPENDENT = 1e-9
 """rad: FMU against the independent Python computation."""
 LIMIT_RESIDUAL = 1e-12
 """rad: the residual output against great_circle_angle of inputs and prediction."""
+LIMIT_FULL_MODEL = (1.25 * 25.6 + 0.5) / RAD_TO_ARCSEC
+"""rad: NGCompensator's k_hat (method 3) against NGDrift's k, 1.25 x measured + 0.5 arcsec."""
 
 
 def outputs(model: str) -> list[str]:
@@ -153,6 +160,9 @@ def check_compensator(result: np.ndarray, inputs: np.ndarray) -> list[str]:
     problems += _compare("NGCompensator", {
         "residual (fmpy timing)": (result["residual"], great_circle_angle(held, k_hat))},
         LIMIT_RESIDUAL)
+    problems += _compare("NGCompensator", {
+        "k_hat against NGDrift's k (great circle)": (great_circle_angle(k_hat, measured), 0.0)},
+        LIMIT_FULL_MODEL)
     if np.any(result["regime"] != compensation.regime(p)):
         problems.append(f"NGCompensator: regime {sorted(set(result['regime']))} != "
                         f"{compensation.regime(p)}")
@@ -214,7 +224,10 @@ settings, every output in value-reference order, `%.17g`. Before writing, the sc
   (great-circle), rho_hat, sigma_hat (mod 2 pi) and mu_star within {LIMIT_INDEPENDENT:g},
   regime exactly `ngfmu.models.compensation.regime`;
 - NGCompensator's residual against `great_circle_angle(inputs, k_hat)` within
-  {LIMIT_RESIDUAL:g} rad, with fmpy's timing.
+  {LIMIT_RESIDUAL:g} rad, with fmpy's timing;
+- NGCompensator's k_hat against the full model, NGDrift's k of the reference above (the
+  error of the second approximation, 25.6 arcsec at most over the 3 days): within
+  {LIMIT_FULL_MODEL:.3g} rad (1.25 times the measured error + 0.5 arcsec).
 
 ## Timing of the inputs (what fmpy does)
 
