@@ -16,7 +16,8 @@ truth is NGDrift, itself checked against scipy and the exact m11-only solution
   (their periodic terms are complete to O(m^(n-1)) and their averaged rates to O(m^n)
   over a span of tau = O(1)): a shared O(m^2) error of the averaged rates or of U2 shows
   as order 2 instead of 3. Measured on these cases between epsilon = 1/4 and 1/2:
-  1.000 +- 0.007, 2.00 +- 0.03, 3.00 +- 0.03.
+  0.989-1.010, 1.977-2.038, 2.981-3.030 (between 1/2 and 1 the slopes of the improved
+  method drift further, to 2.066); the window is 1.5 times the largest deviation.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ MEASURED_30_DAYS: dict[str, tuple[float, float, float]] = {
     "C+65/125": (3547, 4353, 15.2),
 }
 
-ORDER_WINDOW = 0.1
+ORDER_WINDOW = 0.06
 ORDER_EPSILONS = (0.25, 0.5)
 ORDER_DAYS = 1.0
 ORDER_STEP = 600.0
