@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -11,9 +12,10 @@ from ngfmu.fmu.build import build_all
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A folder with every FMU of the project, freshly built."""
+    """A folder with every FMU of the project, freshly built (without the win64 and
+    darwin64 cross-builds when NGFMU_TEST_CROSS=0, as tools/mutate.py runs the tests)."""
     dist = tmp_path_factory.mktemp("dist")
-    build_all(dist)
+    build_all(dist, cross=os.environ.get("NGFMU_TEST_CROSS", "1") != "0")
     return dist
 
 

@@ -192,6 +192,7 @@ class Outcome:
 def _env(root: Path) -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(root)
+    env["NGFMU_TEST_CROSS"] = "0"  # the selection runs the Linux binaries only
     env.pop("PYTEST_ADDOPTS", None)
     return env
 
