@@ -12,10 +12,11 @@ truth is NGDrift, itself checked against scipy and the exact m11-only solution
 * the error of each method over 30 days is within a limit measured on each case
   (:data:`MEASURED_30_DAYS`, 1.25 times the measured value plus 0.5 arcsec);
 * for the coefficients epsilon * (m11, m12, m21, m22) the error over one day scales as
-  epsilon^n, n = 1, 2, 3 for the first, the improved and the second approximation
-  (their periodic terms are complete to O(m^(n-1)) and their averaged rates to O(m^n)
-  over a span of tau = O(1)): a shared O(m^2) error of the averaged rates or of U2 shows
-  as order 2 instead of 3. Measured on these cases between epsilon = 1/4 and 1/2:
+  epsilon^n, n = 1, 2, 3 for the first, the improved and the second approximation (over a
+  span tau = O(1) the error is the first term a method leaves out: the O(m) periodic
+  terms for the first, the O(m^2) rates and periodic terms for the improved, the O(m^3)
+  ones for the second): a shared O(m^2) error of the averaged rates or of U2 shows as
+  order 2 instead of 3. Measured on these cases between epsilon = 1/4 and 1/2:
   0.989-1.010, 1.977-2.038, 2.981-3.030 (between 1/2 and 1 the slopes of the improved
   method drift further, to 2.066); the window is 1.5 times the largest deviation.
 """
@@ -35,8 +36,8 @@ from ngfmu.run.driver import FmuInstance
 DEG = math.pi / 180
 AXIS = ["k_x", "k_y", "k_z"]
 HAT = ["k_hat_x", "k_hat_y", "k_hat_z"]
+#: NGCompensator's method number, which is also the order of its error in the coefficients.
 METHODS = {"first": 1, "improved": 2, "second": 3}
-ORDERS = {"first": 1, "improved": 2, "second": 3}
 
 #: (m11, m12, m21, m22): unequal, mixed signs, every pairwise product distinct (so that a
 #: swapped pair of products or coefficients changes the result). Size ~0.01 (the default
@@ -134,4 +135,4 @@ def test_error_order_in_the_coefficients(instances, case, method):
     small, large = (errors(instances, case, method, e, ORDER_DAYS, ORDER_STEP).max()
                     for e in ORDER_EPSILONS)
     order = math.log(large / small) / math.log(ORDER_EPSILONS[1] / ORDER_EPSILONS[0])
-    assert order == pytest.approx(ORDERS[method], abs=ORDER_WINDOW), f"{case} {method}"
+    assert order == pytest.approx(METHODS[method], abs=ORDER_WINDOW), f"{case} {method}"
