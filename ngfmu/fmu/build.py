@@ -46,8 +46,24 @@ def header_paths(spec: ModelSpec) -> list[Path]:
     return sorted(path for folder in folders for path in folder.glob("*.h"))
 
 
+def _stage_part(part: ModelSpec, system: ModelSpec, folder: Path) -> list[str]:
+    """Stage ``part``'s glue in ``folder`` as its own FMU has it (its model.h, a copy of
+    fmu_model.h, its variable header with the functions prefixed); return its C files.
+
+    A quoted #include looks first beside the including file, so the glue compiled from
+    ``folder`` sees the part's headers and not the system's, and finds the shared core
+    headers in the flat sources above."""
+    folder.mkdir(parents=True)
+    glue = [FMU_SRC / name for name in part.sources if name.startswith("models/")]
+    for path in [*glue, *sorted(_model_dir(part).glob("*.h")), FMU_SRC / "fmi" / "fmu_model.h"]:
+        shutil.copyfile(path, folder / path.name)
+    (folder / "model_variables.h").write_text(codegen.c_header(part, part_of=system))
+    return [f"{part.identifier}/{path.name}" for path in glue]
+
+
 def stage_sources(spec: ModelSpec, destination: Path) -> list[str]:
-    """Copy the sources flat into ``destination`` with the generated table.
+    """Copy the sources flat into ``destination`` with the generated table; a composite
+    FMU's parts go in a folder each (see :func:`_stage_part`).
 
     Returns the names of the C files to compile, as listed in ``SourceFiles``.
     """
@@ -60,7 +76,11 @@ def stage_sources(spec: ModelSpec, destination: Path) -> list[str]:
         shutil.copyfile(path, target)
         if path.suffix == ".c":
             c_files.append(path.name)
+    for part in spec.parts:
+        c_files += _stage_part(part, spec, destination / part.identifier)
     (destination / "model_variables.h").write_text(codegen.c_header(spec))
+    if spec.parts:
+        (destination / "model_parts.h").write_text(codegen.c_parts_header(spec))
     (destination / GENERATED_TABLE).write_text(codegen.c_table(spec))
     return [*c_files, GENERATED_TABLE]
 
@@ -131,24 +151,30 @@ def build_fmu(spec: ModelSpec, dist: Path = DEFAULT_DIST, extra_flags: Sequence[
             _write_zip_entry(archive, f"binaries/linux64/{spec.identifier}.so", binary.read_bytes())
             for name, path in others:
                 _write_zip_entry(archive, name, path.read_bytes())
-            for path in sorted(sources.iterdir()):
-                _write_zip_entry(archive, f"sources/{path.name}", path.read_bytes())
+            for path in sorted(p for p in sources.rglob("*") if p.is_file()):
+                _write_zip_entry(archive, f"sources/{path.relative_to(sources).as_posix()}",
+                                 path.read_bytes())
             _write_zip_entry(archive, "documentation/index.html", documentation(spec).encode())
         partial.replace(fmu)
     return fmu
 
 
 def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
-              extra_flags: Sequence[str] = (), cross: bool = True) -> list[Path]:
-    """Build the FMUs named in ``models`` into ``dist``; by default all of them and the
-    container NGSystem.fmu that couples NGDrift and NGCompensator."""
+              extra_flags: Sequence[str] = (), cross: bool = True,
+              container: bool = False) -> list[Path]:
+    """Build the FMUs named in ``models`` into ``dist``; by default all of them, the
+    coupled NGSystem.fmu (composed natively from the C glue of its parts) among them.
+
+    ``container`` also makes the alternative coupled FMU with fmu-manipulation-toolbox's
+    fmucontainer, as ``dist/container/NGSystem.fmu`` (it needs NGDrift.fmu and
+    NGCompensator.fmu in ``dist``)."""
     names = list(MODELS) if models is None else list(models)
     unknown = [name for name in names if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
     built = [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
-    if models is None and not extra_flags:
-        built.append(build_container(dist, dist / "NGSystem.fmu"))
+    if container:
+        built.append(build_container(dist, dist / "container" / "NGSystem.fmu"))
     return built
 
 
@@ -160,12 +186,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="build only this model (repeatable; default: all)")
     parser.add_argument("--linux-only", action="store_true",
                         help="skip the win64 and darwin64 cross-builds")
+    parser.add_argument("--container", action="store_true",
+                        help="also make container/NGSystem.fmu with fmucontainer (the "
+                        "alternative to the native NGSystem.fmu)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Build as ``args`` say; print each FMU written."""
     try:
-        for fmu in build_all(args.dist, args.model, cross=not args.linux_only):
+        for fmu in build_all(args.dist, args.model, cross=not args.linux_only,
+                             container=args.container):
             print(f"wrote {fmu}")
     except BuildError as error:
         print(f"error: {error}", file=sys.stderr)

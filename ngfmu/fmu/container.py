@@ -1,7 +1,13 @@
-"""The coupled FMU ``NGSystem.fmu``: NGDrift and NGCompensator in one container.
+"""The alternative coupled FMU: NGDrift.fmu and NGCompensator.fmu in one container.
 
 Made by fmu-manipulation-toolbox's ``fmucontainer`` in sequential mode (the measurement
-reaches the compensator in the same step), wired as :data:`ngfmu.fmu.variables.LINKS`.
+reaches the compensator in the same step), wired as :data:`ngfmu.fmu.variables.LINKS`,
+with the same variable names as the native ``NGSystem.fmu``
+(:data:`ngfmu.fmu.variables.NGSYSTEM`). The container's runtime logs messages of its
+own (an error and two warnings at every instantiation with fmu-manipulation-toolbox
+2.0) and its modelDescription keeps no units, bounds, enumeration or FMU state, so
+``ngfmu build`` ships the native one and makes this one only with ``--container``
+(as ``dist/container/NGSystem.fmu``).
 """
 
 from __future__ import annotations

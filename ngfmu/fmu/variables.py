@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from ngfmu.units import DAY, EARTH_RATE, RAD_TO_ARCSEC, RAD_TO_DEG
@@ -110,6 +110,10 @@ class ModelSpec:
     default_step_size: float = 600.0
     default_tolerance: float = 1e-12
     version: str = "0.1.0"
+    parts: tuple[ModelSpec, ...] = ()
+    """For a composite FMU: the models it is made of, stepped in this order."""
+    links: tuple[tuple[str, str, str, str], ...] = ()
+    """For a composite FMU: (part, output, part, input) connections, Real to Real."""
 
     def value_reference(self, name: str) -> int:
         """The value reference of the variable called ``name``."""
@@ -265,9 +269,6 @@ NGCOMPENSATOR = ModelSpec(
     enumerations=(COMPENSATION_METHOD,),
 )
 
-MODELS: dict[str, ModelSpec] = {spec.identifier: spec for spec in (NGDRIFT, NGCOMPENSATOR)}
-
-
 AXIS = ("k_x", "k_y", "k_z")
 """NGDrift's outputs of the rotor axis, in the inertial frame."""
 
@@ -276,3 +277,58 @@ PREDICTION = ("k_hat_x", "k_hat_y", "k_hat_z")
 
 LINKS = tuple((f"k_{a}", f"k_meas_{a}") for a in "xyz")
 """The coupled system's connections: NGDrift's output to NGCompensator's input."""
+
+
+def part_variable_name(part: ModelSpec, var: Variable) -> str:
+    """The name of ``part``'s variable ``var`` in a composite FMU, e.g. ``NGDrift.m11``."""
+    return f"{part.identifier}.{var.name}"
+
+
+def composite_spec(identifier: str, description: str, glue: str,
+                   parts: tuple[ModelSpec, ...],
+                   links: tuple[tuple[str, str, str, str], ...]) -> ModelSpec:
+    """A composite FMU whose variables are derived from its parts' tables.
+
+    Every variable of every part but ``time`` and the inputs that a link feeds appears
+    under the name ``<Part>.<name>`` with its type, unit, bounds and enumeration; the
+    composite has no inputs of its own, so no output depends on one. ``glue`` is the C
+    source that steps the parts (relative to ``fmu_src``); the parts' math core sources
+    are compiled once.
+    """
+    linked = {(to_part, to_input) for _, _, to_part, to_input in links}
+    for from_part, output, to_part, to_input in links:
+        specs = {p.identifier: p for p in parts}
+        if (specs[from_part].variable(output).causality != "output"
+                or specs[to_part].variable(to_input).causality != "input"):
+            raise ValueError(f"link {from_part}.{output} -> {to_part}.{to_input} is not "
+                             "output -> input")
+    variables = [TIME]
+    for part in parts:
+        for var in part.variables:
+            if var.causality == "independent" or (part.identifier, var.name) in linked:
+                continue
+            if var.causality == "input":
+                raise ValueError(f"{part.identifier}.{var.name} is an input no link feeds")
+            depends_on = () if var.causality == "output" else None
+            variables.append(replace(var, name=part_variable_name(part, var),
+                                     depends_on=depends_on))
+    core = (source for part in parts for source in part.sources
+            if not source.startswith("models/"))
+    enumerations = {e.name: e for part in parts for e in part.enumerations}
+    return ModelSpec(identifier=identifier, description=description, variables=tuple(variables),
+                     sources=(glue, *dict.fromkeys(core)),
+                     enumerations=tuple(enumerations.values()), parts=parts, links=links)
+
+
+NGSYSTEM = composite_spec(
+    "NGSystem",
+    "The gyro (NGDrift) and its onboard drift compensator (NGCompensator) in one FMU: "
+    "each step advances the gyro, feeds its axis k to the compensator's measured axis "
+    "k_meas, then advances the compensator (Gauss-Seidel, no delay)",
+    "models/NGSystem/ngsystem.c",
+    (NGDRIFT, NGCOMPENSATOR),
+    tuple(("NGDrift", k, "NGCompensator", k_meas) for k, k_meas in LINKS),
+)
+
+MODELS: dict[str, ModelSpec] = {spec.identifier: spec
+                                for spec in (NGDRIFT, NGCOMPENSATOR, NGSYSTEM)}

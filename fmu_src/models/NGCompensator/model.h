@@ -1,6 +1,6 @@
 /* NGCompensator: the onboard drift compensator. The state the FMI layer saves and restores. */
-#ifndef MODEL_H
-#define MODEL_H
+#ifndef NGCOMPENSATOR_MODEL_H
+#define NGCOMPENSATOR_MODEL_H
 
 #include "compensation.h"
 #include "drift_propagator.h"

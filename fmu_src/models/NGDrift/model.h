@@ -1,6 +1,6 @@
 /* NGDrift: the gyro's full drift model. The state the FMI layer saves and restores. */
-#ifndef MODEL_H
-#define MODEL_H
+#ifndef NGDRIFT_MODEL_H
+#define NGDRIFT_MODEL_H
 
 #include "drift_propagator.h"
 
