@@ -1,4 +1,4 @@
-"""The gyro + compensator system: scenario files and the three coupling engines."""
+"""The gyro + compensator system: scenario files and the coupling engines."""
 
 from __future__ import annotations
 
@@ -16,10 +16,13 @@ from ngfmu.run import system
 from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-ENGINES = ("driver", "ssp", "container")
+ENGINES = ("driver", "ssp", "container", "coupled", "osp")
 
 AGREEMENT = 1e-14
 """Largest |difference| allowed between engines in k and k_hat (observed: 0, bit-identical)."""
+
+OSP_AGREEMENT = 1e-9
+"""Largest |difference| (rad) of the osp engine from the driver on the examples (observed: 0)."""
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -37,7 +40,7 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("[run]\ndays = 0\n", "[run] days = 0: must be > 0"),
     ("[run]\nstep_s = -600\n", "[run] step_s = -600: must be > 0"),
     ("[run]\ndays = 1\nstep_s = 90000\n", "[run] step_s = 90000: must be at most"),
-    ("[run]\nengine = 'fmpy'\n", "[run] engine = 'fmpy': must be one of ssp | container"),
+    ("[run]\nengine = 'fmpy'\n", "[run] engine = 'fmpy': must be one of ssp | coupled"),
     ("[run]\ndays = 'three'\n", "[run] days = 'three': must be a number"),
     ("[site]\nlatitude = 45\n", "[site] unknown key 'latitude'"),
     ("[plant]\nm11 = 0.01\n", "unknown table [plant]"),
@@ -92,7 +95,7 @@ def test_each_engine_runs_two_days(results, well_calibrated, engine):
     assert system.great_circle_angle(k[:1], k[-1:])[0] > math.radians(1.0)
 
 
-@pytest.mark.parametrize("engine", ["ssp", "container"])
+@pytest.mark.parametrize("engine", ["ssp", "container", "coupled", "osp"])
 def test_engines_agree_with_the_driver(results, engine):
     for name in (*system.AXIS, *system.PREDICTION, "residual"):
         difference = np.max(np.abs(results[engine][name] - results["driver"][name]))
@@ -127,6 +130,55 @@ def test_ssp_master_delays_the_measurement_by_one_step(well_calibrated, fmu_dir,
                                rtol=1e-12, atol=1e-16)
 
 
+@pytest.mark.parametrize("example", sorted(p.stem for p in EXAMPLES.glob("*.toml")))
+def test_osp_runs_every_example_as_the_driver(fmu_dir, example):
+    scenario = load_scenario(EXAMPLES / f"{example}.toml")
+    osp = system.run_engine(replace(scenario, engine="osp"), fmu_dir)
+    driver = system.run_engine(replace(scenario, engine="driver"), fmu_dir)
+    np.testing.assert_array_equal(osp["time"], driver["time"])
+    for name in (*system.AXIS, *system.PREDICTION, "residual"):
+        difference = np.max(np.abs(osp[name] - driver[name]))
+        assert difference <= OSP_AGREEMENT, (example, name, difference)
+
+
+def test_osp_delays_the_measurement_by_one_step(well_calibrated, fmu_dir):
+    """What run_osp corrects: libcosim's fixed-step algorithm feeds the compensator
+    k(t_i - h); at t_0 its initialization has passed k(t_0)."""
+    scenario = replace(well_calibrated, days=0.5, step_s=3600.0)
+    samples = system.osp_samples(scenario, fmu_dir, {"NGCompensator": ("residual",)})
+    own = samples["NGCompensator.residual"]
+    reference = system.run_driver(scenario, fmu_dir)
+    k = np.column_stack([reference[n] for n in system.AXIS])
+    k_hat = np.column_stack([reference[n] for n in system.PREDICTION])
+    assert len(own) == scenario.n_steps + 1
+    assert own[0] == 0.0
+    np.testing.assert_allclose(own[1:], system.great_circle_angle(k[:-1], k_hat[1:]),
+                               rtol=1e-12, atol=1e-16)
+    assert np.min(own[1:]) > 10 * np.max(reference["residual"])  # the delay shows
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"method": "first"}, "[compensator] method = 'first': engine osp runs only 'second'"),
+    ({"step_s": 600.0000000005}, "[run] step_s = 600.0000000005: engine osp needs a whole"),
+])
+def test_osp_refuses_what_libcosim_cannot_run(well_calibrated, fmu_dir, change, message):
+    with pytest.raises(ScenarioError) as error:
+        system.run_osp(replace(well_calibrated, **change), fmu_dir)
+    assert message in str(error.value)
+
+
+def test_osp_without_libcosimpy_is_one_line(well_calibrated, fmu_dir, monkeypatch):
+    import sys
+
+    from ngfmu.errors import UserError
+
+    monkeypatch.setitem(sys.modules, "libcosimpy", None)
+    with pytest.raises(UserError) as error:
+        system.run_osp(well_calibrated, fmu_dir)
+    assert "engine osp needs libcosimpy" in str(error.value)
+    assert "\n" not in str(error.value)
+
+
 def test_numerical_method_with_exact_coefficients(well_calibrated, fmu_dir):
     scenario = replace(well_calibrated, method="numerical", engine="driver")
     result = system.run_engine(scenario, fmu_dir)
@@ -151,6 +203,13 @@ def test_container_passes_fmpy_validation(fmu_dir, tmp_path):
     names = {v.name for v in fmpy.read_model_description(str(container)).modelVariables}
     assert {"NGDrift.m11", "NGCompensator.method", "NGDrift.k_x", "NGCompensator.k_hat_x",
             "NGCompensator.residual"} <= names
+    # the native NGSystem.fmu has every parameter and output: existing users keep working
+    interface = {v.name for v in fmpy.read_model_description(str(container)).modelVariables
+                 if v.causality in ("parameter", "output")}
+    native = {v.name for v in fmpy.read_model_description(
+        str(fmu_dir / "NGSystem.fmu")).modelVariables}
+    assert len(interface) > 30
+    assert interface <= native
 
 
 def test_run_scenario_writes_csv_and_plots(fmu_dir, tmp_path):

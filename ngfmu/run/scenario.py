@@ -21,7 +21,8 @@ Tables and keys (every key is optional; the default is given in brackets)::
     step_s = 600.0  # [600.0] communication step in seconds, > 0 and at most the run length;
                     #         it need not divide the run: the run ends at the first
                     #         communication point at or after `days`
-    engine = "ssp"  # ["ssp"] one of ssp | container | driver (see ngfmu.run.system)
+    engine = "ssp"  # ["ssp"] one of ssp | coupled | osp | container | driver
+                    #         (see ngfmu.run.system)
 
 Unknown tables or keys, wrong types and out-of-range values raise :class:`ScenarioError`
 with a message naming the table and key, e.g. ``[site] latitude_deg = 95: must be in
@@ -46,7 +47,7 @@ from ngfmu.fmu.variables import COEFFICIENT_BOUND, COMPENSATION_METHOD, DAY
 METHODS: tuple[str, ...] = tuple(name for name, _ in COMPENSATION_METHOD.items)
 """The compensation methods, in the order of their enumeration values 0..4."""
 
-ENGINES: tuple[str, ...] = ("ssp", "container", "driver")
+ENGINES: tuple[str, ...] = ("ssp", "coupled", "osp", "container", "driver")
 """The co-simulation engines of :mod:`ngfmu.run.system`."""
 
 COEFFICIENTS: tuple[str, ...] = ("m11", "m12", "m21", "m22")

@@ -1,6 +1,6 @@
 """The gyro + compensator system: NGDrift's axis k feeds NGCompensator's k_meas.
 
-Three engines couple the two FMUs with a fixed communication step h (``[run] step_s``)
+Five engines couple the two FMUs with a fixed communication step h (``[run] step_s``)
 at the points t_i = i h, i = 0 .. n (t_n the first point at or after the run length):
 
 ``driver`` (:func:`run_driver`)
@@ -26,16 +26,38 @@ at the points t_i = i h, i = 0 .. n (t_n the first point at or after the run len
     reads the bindings back from the .ssp and passes them as that parameter set
     (names prefixed with the component name, as fmpy expects).
 
+``coupled`` (:func:`run_coupled`)
+    ``dist/NGSystem.fmu``, the native coupled FMU (:data:`ngfmu.fmu.variables.NGSYSTEM`):
+    the C glue of both FMUs in one binary, stepped Gauss-Seidel inside each
+    fmi2DoStep (NGDrift first, its k copied to NGCompensator's k_meas, then
+    NGCompensator): the driver's arithmetic, so the same bits. Run with
+    ``fmpy.simulate_fmu``. Variables: parameters ``NGDrift.<p>`` and
+    ``NGCompensator.<p>`` (``NGCompensator.method`` the CompensationMethod
+    enumeration), outputs ``NGDrift.<output>`` and ``NGCompensator.<output>``; units,
+    bounds and FMU state as the separate FMUs.
+
 ``container`` (:func:`build_container`, :func:`run_container`)
-    ``dist/NGSystem.fmu`` made by fmu-manipulation-toolbox's ``fmucontainer`` in
-    *sequential* mode with NGDrift listed first: the embedded FMUs step one after the
-    other, each with the outputs just computed by the previous ones (Gauss-Seidel, as
-    the driver), so no delay. (The toolbox's default, non-sequential mode would step
+    The alternative coupled FMU, made by fmu-manipulation-toolbox's ``fmucontainer``
+    in *sequential* mode with NGDrift listed first: the embedded FMUs step one after
+    the other, each with the outputs just computed by the previous ones (Gauss-Seidel,
+    as the driver), so no delay. (The toolbox's default, non-sequential mode would step
     both with the previous step's outputs: a one-step delay as in the SSP master.)
-    It is run with ``fmpy.simulate_fmu``; the residual is recomputed from k and k_hat
-    all the same. Container variables: parameters ``NGDrift.<p>`` and
-    ``NGCompensator.<p>`` (``NGCompensator.method`` is an Integer 0..4), outputs
-    ``NGDrift.<output>`` and ``NGCompensator.<output>`` for every output of each FMU.
+    Built into a temporary folder for the run and run with ``fmpy.simulate_fmu``; its
+    runtime logs an error and two warnings of its own at instantiation, and it has
+    the same variable names as ``coupled`` (``NGCompensator.method`` an Integer 0..4).
+
+``osp`` (:func:`run_osp`)
+    OSP libcosim (``libcosimpy``) with its fixed-step algorithm, both FMUs loaded as
+    local slaves and k_<a> -> k_meas_<a> connected. The algorithm is Jacobi: every
+    slave steps, then the connections are applied, so over [t_i, t_i+1] the
+    compensator sees k(t_i) (one step of delay; at t_0 libcosim's initialization has
+    already passed k(t_0)). A time-series observer records every communication point,
+    t_0 included; k and k_hat do not depend on the delayed input, so they are the
+    driver's, and the residual is recomputed from the row's own k and k_hat (the
+    FMU's own residual in row i would be angle(k(t_i-1), k_hat(t_i))). libcosim
+    counts time in integer nanoseconds (``step_s`` must be a whole number of them)
+    and, with libcosimpy 0.0.6, ignores FMI 2.0 Enumeration variables, so
+    NGCompensator runs its default method ``second``; another method is refused.
 
 Every engine returns the same structured array (:data:`COLUMNS`): ``time`` (s), ``k_x``,
 ``k_y``, ``k_z`` (NGDrift's axis), ``k_hat_x``, ``k_hat_y``, ``k_hat_z``
@@ -58,6 +80,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ngfmu.errors import UserError
 from ngfmu.fmu import build
 from ngfmu.fmu.container import build_container
 from ngfmu.fmu.variables import (
@@ -66,6 +89,7 @@ from ngfmu.fmu.variables import (
     LINKS,
     NGCOMPENSATOR,
     NGDRIFT,
+    NGSYSTEM,
     PREDICTION,
     RAD_TO_ARCSEC,
     ModelSpec,
@@ -73,7 +97,7 @@ from ngfmu.fmu.variables import (
 from ngfmu.models.reference import great_circle_angle
 from ngfmu.plots.figures import plot_system_axes, plot_system_residual
 from ngfmu.run.driver import FmuInstance
-from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario
+from ngfmu.run.scenario import ENGINES, Scenario, ScenarioError, load_scenario
 from ngfmu.run.simulation import write_csv
 
 COLUMNS: tuple[str, ...] = ("time", "k_x", "k_y", "k_z", "k_hat_x", "k_hat_y", "k_hat_z",
@@ -318,32 +342,163 @@ def container_start_values(scenario: Scenario) -> dict[str, float]:
     return values
 
 
-def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path | None = None,
-                  progress: bool = False) -> np.ndarray:
-    """Run the container FMU with fmpy (building it into a temp dir if ``container`` is None)."""
+def _run_system_fmu(scenario: Scenario, fmu: Path, label: str, progress: bool) -> np.ndarray:
+    """Run a coupled FMU with NGSystem's variable names (native or container) with fmpy."""
     import fmpy
 
     times = np.asarray(scenario.times)
-    with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
-        if container is None:
-            container = build_container(fmu_dir, Path(tmp) / "NGSystem.fmu", scenario.step_s)
-        report = Progress("container", times[-1], progress)
+    report = Progress(label, times[-1], progress)
 
-        def step_finished(t: float, recorder: object) -> bool:
-            report.update(t)
-            return True
+    def step_finished(t: float, recorder: object) -> bool:
+        report.update(t)
+        return True
 
-        rows = fmpy.simulate_fmu(
-            str(container), start_time=0.0, stop_time=float(times[-1]),
-            output_interval=scenario.step_s, start_values=container_start_values(scenario),
-            output=[f"NGDrift.{n}" for n in AXIS] + [f"NGCompensator.{n}" for n in PREDICTION],
-            step_finished=step_finished, validate=False)
-        report.done()
+    rows = fmpy.simulate_fmu(
+        str(fmu), start_time=0.0, stop_time=float(times[-1]),
+        output_interval=scenario.step_s, start_values=container_start_values(scenario),
+        output=[f"NGDrift.{n}" for n in AXIS] + [f"NGCompensator.{n}" for n in PREDICTION],
+        step_finished=step_finished, validate=False)
+    report.done()
     if len(rows) != len(times) or not np.allclose(rows["time"], times, rtol=0, atol=1e-6):
-        raise RuntimeError(f"the container run gave {len(rows)} rows, expected {len(times)}")
+        raise RuntimeError(f"the {label} run gave {len(rows)} rows, expected {len(times)}")
     k = np.column_stack([rows[f"NGDrift.{n}"] for n in AXIS])
     k_hat = np.column_stack([rows[f"NGCompensator.{n}"] for n in PREDICTION])
     return _result(times, k, k_hat)
+
+
+def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path | None = None,
+                  progress: bool = False) -> np.ndarray:
+    """Run the container FMU with fmpy (building it into a temp dir if ``container`` is None).
+
+    ``container`` may also be the native ``NGSystem.fmu``: both have the same variables.
+    """
+    with tempfile.TemporaryDirectory(prefix="ngfmu-container-") as tmp:
+        if container is None:
+            container = build_container(fmu_dir, Path(tmp) / "NGSystem.fmu", scenario.step_s)
+        return _run_system_fmu(scenario, Path(container), "container", progress)
+
+
+def run_coupled(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
+    """Run the native coupled FMU ``fmu_dir/NGSystem.fmu`` with fmpy."""
+    return _run_system_fmu(scenario, Path(fmu_dir) / f"{NGSYSTEM.identifier}.fmu", "coupled",
+                           progress)
+
+
+# --------------------------------------------------------------------------- OSP
+
+
+NANOSECONDS = 1_000_000_000
+"""libcosim's time unit is the nanosecond (integer)."""
+
+
+def _osp_step_ns(scenario: Scenario) -> int:
+    step_ns = round(scenario.step_s * NANOSECONDS)
+    if step_ns < 1 or step_ns != scenario.step_s * NANOSECONDS:
+        raise ScenarioError(f"[run] step_s = {scenario.step_s!r}: engine osp needs a whole "
+                            "number of nanoseconds (libcosim counts time in them)")
+    return step_ns
+
+
+def _osp_method_check(scenario: Scenario) -> None:
+    default = NGCOMPENSATOR.variable("method").start
+    if scenario.method_value != default:
+        name = NGCOMPENSATOR.variable("method").declared_type.items[int(default)][0]
+        raise ScenarioError(f"[compensator] method = {scenario.method!r}: engine osp runs only "
+                            f"{name!r}, the FMU's default (libcosim ignores FMI 2.0 Enumeration "
+                            "variables, so the method cannot be set); use another engine")
+
+
+def _import_libcosimpy() -> object:
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError as error:
+        raise UserError(f"engine osp needs libcosimpy ({error}); install it with "
+                        "'pip install libcosimpy' (Linux x86_64, Windows)") from error
+    from libcosimpy import CosimExecution, CosimLogging, CosimObserver, CosimSlave
+
+    return CosimExecution, CosimLogging, CosimObserver, CosimSlave
+
+
+def osp_samples(scenario: Scenario, fmu_dir: str | Path,
+                observed: dict[str, tuple[str, ...]], progress: bool = False
+                ) -> dict[str, np.ndarray]:
+    """Run the system on libcosim and return each observed variable at every
+    communication point t_0 .. t_n, by ``<Model>.<name>`` (``observed`` maps a model
+    identifier to names of its Real variables). See the module docstring for the
+    semantics (Jacobi: the compensator's input is one step late)."""
+    execution_module, logging_module, observer_module, slave_module = _import_libcosimpy()
+    from libcosimpy.CosimEnums import CosimVariableType
+
+    _osp_method_check(scenario)
+    step_ns = _osp_step_ns(scenario)
+    n = scenario.n_steps
+    fmu_dir = Path(fmu_dir)
+    execution = execution_module.CosimExecution.from_step_size(step_ns)
+    # libcosim's FMI Library wrongly logs an error for the start-less 'time' variable
+    # that FMI 2.0 prescribes (fmi-library#21, libcosimpy#12) and a warning for the
+    # Enumeration it skips; loading is quiet, stepping reports from warnings up
+    logging_module.log_output_level(logging_module.CosimLogLevel.FATAL)
+    try:
+        slaves = {spec.identifier: execution.add_local_slave(slave_module.CosimLocalSlave(
+            fmu_path=str(fmu_dir / f"{spec.identifier}.fmu"), instance_name=spec.identifier))
+            for spec in (NGDRIFT, NGCOMPENSATOR)}
+    finally:
+        logging_module.log_output_level(logging_module.CosimLogLevel.WARNING)
+    if min(slaves.values()) < 0:
+        raise RuntimeError(f"libcosim could not load the FMUs in {fmu_dir}")
+    refs = {ident: {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+            for ident, index in slaves.items()}
+    for spec, values in ((NGDRIFT, scenario.drift_parameters()),
+                         (NGCOMPENSATOR, scenario.compensator_parameters())):
+        for name, value in values.items():
+            if spec.variable(name).type != "Real":
+                continue  # the method, checked above
+            if not execution.real_initial_value(slaves[spec.identifier],
+                                                refs[spec.identifier][name], float(value)):
+                raise RuntimeError(f"libcosim refused {spec.identifier}.{name} = {value!r}")
+    for output, input_ in LINKS:
+        status = execution.connect_real_variables(
+            slaves["NGDrift"], refs["NGDrift"][output],
+            slaves["NGCompensator"], refs["NGCompensator"][input_])
+        if status != 0:
+            raise RuntimeError(f"libcosim could not connect {output} -> {input_}")
+    observer = observer_module.CosimObserver.create_time_series()
+    execution.add_observer(observer)
+    for ident, names in observed.items():
+        for name in names:
+            observer.start_time_series(slaves[ident], refs[ident][name], CosimVariableType.REAL)
+    report = Progress("osp", n * scenario.step_s, progress)
+    done = 0
+    while done < n:
+        chunk = min(n - done, 144)
+        if not execution.step(chunk):
+            raise RuntimeError(f"libcosim failed at step {done}: {execution.status()}")
+        done += chunk
+        report.update(done * scenario.step_s)
+    report.done()
+    expected = [i * step_ns for i in range(n + 1)]
+    samples = {}
+    for ident, names in observed.items():
+        for name in names:
+            # libcosimpy 0.0.6 trims a sample list at its first step number 0, so the
+            # sample of step 0 is read alone (the first of two) and steps 1..n after it
+            first = observer.time_series_real_samples(slaves[ident], refs[ident][name], 0, 2)
+            rest = observer.time_series_real_samples(slaves[ident], refs[ident][name], 1, n)
+            times = [*first[0][:1], *rest[0]]
+            if times != expected:
+                raise RuntimeError(f"libcosim recorded {ident}.{name} at {len(times)} points, "
+                                   f"not at the {n + 1} communication points")
+            samples[f"{ident}.{name}"] = np.array([*first[2][:1], *rest[2]])
+    return samples
+
+
+def run_osp(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
+    """Run the system on OSP libcosim (fixed step, Jacobi); see the module docstring."""
+    samples = osp_samples(scenario, fmu_dir, {"NGDrift": AXIS, "NGCompensator": PREDICTION},
+                          progress)
+    k = np.column_stack([samples[f"NGDrift.{n}"] for n in AXIS])
+    k_hat = np.column_stack([samples[f"NGCompensator.{n}"] for n in PREDICTION])
+    return _result(np.asarray(scenario.times), k, k_hat)
 
 
 # --------------------------------------------------------------------------- scenario
@@ -351,7 +506,8 @@ def run_container(scenario: Scenario, fmu_dir: str | Path, container: str | Path
 
 def run_engine(scenario: Scenario, fmu_dir: str | Path, progress: bool = False) -> np.ndarray:
     """Run ``scenario`` with its engine."""
-    engines = {"driver": run_driver, "ssp": run_ssp, "container": run_container}
+    engines = {"driver": run_driver, "ssp": run_ssp, "container": run_container,
+               "coupled": run_coupled, "osp": run_osp}
     return engines[scenario.engine](scenario, fmu_dir, progress=progress)
 
 
@@ -383,7 +539,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dist", type=Path, default=build.DEFAULT_DIST,
                         help="folder with NGDrift.fmu and NGCompensator.fmu "
                         "(default: %(default)s)")
-    parser.add_argument("--engine", choices=("ssp", "container", "driver"),
+    parser.add_argument("--engine", choices=ENGINES,
                         help="override the scenario's [run] engine")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress line on stderr")
@@ -393,12 +549,6 @@ def run(args: argparse.Namespace) -> int:
     """Run ``ngfmu system``: 0 on success, 1 if the FMUs are missing, 2 on a bad scenario."""
     from dataclasses import replace
 
-    missing = [n for n in ("NGDrift.fmu", "NGCompensator.fmu")
-               if not (args.dist / n).is_file()]
-    if missing:
-        print(f"error: {', '.join(missing)} not in {args.dist}; "
-              "run 'ngfmu build' first", file=sys.stderr)
-        return 1
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as error:
@@ -406,6 +556,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.engine:
         scenario = replace(scenario, engine=args.engine)
+    needed = ["NGDrift.fmu", "NGCompensator.fmu"]
+    if scenario.engine == "coupled":
+        needed = [f"{NGSYSTEM.identifier}.fmu"]
+    missing = [n for n in needed if not (args.dist / n).is_file()]
+    if missing:
+        print(f"error: {', '.join(missing)} not in {args.dist}; "
+              "run 'ngfmu build' first", file=sys.stderr)
+        return 1
     written = run_scenario(scenario, args.dist, args.out,
                            progress=not args.quiet)
     final = np.genfromtxt(written["csv"], delimiter=",", names=True)[-1]
