@@ -1,6 +1,7 @@
-"""The C harness tests/c/test_fmi2_ngdrift.c, linked directly with the NGDrift sources.
+"""The C harnesses tests/c/test_fmi2_ngdrift.c and tests/c/test_fmi2_ngsystem.c, linked
+directly with the NGDrift and the NGSystem (coupled) sources.
 
-The harness drives the whole FMI 2.0 Co-Simulation API (lifecycle, calling sequence,
+The NGDrift harness drives the whole FMI 2.0 Co-Simulation API (lifecycle, calling sequence,
 argument checks, stepping, status, FMU state, concurrent instances) and checks itself;
 it prints one line per check and ends with ``N passed, M failed``. It is built and run
 
@@ -26,9 +27,10 @@ import pytest
 
 from ngfmu.fmu.build import stage_sources
 from ngfmu.fmu.compiler import SANITIZERS, WARNINGS, compiler, fmi_headers_dir
-from ngfmu.fmu.variables import NGDRIFT
+from ngfmu.fmu.variables import NGDRIFT, NGSYSTEM
 
 HARNESS = Path(__file__).resolve().parent / "c" / "test_fmi2_ngdrift.c"
+SYSTEM_HARNESS = HARNESS.with_name("test_fmi2_ngsystem.c")
 BASE_FLAGS = ("-std=c99", "-g", "-pthread")
 SUMMARY = re.compile(r"(\d+) passed, (\d+) failed")
 RUN_TIMEOUT = 300  # seconds; a hang is a failure, not a stuck test session
@@ -54,12 +56,18 @@ def staged(tmp_path_factory: pytest.TempPathFactory) -> Staged:
     return Staged(directory, tuple(stage_sources(NGDRIFT, directory)))
 
 
-def build(staged: Staged, flags: Sequence[str], output: Path) -> Path:
+@pytest.fixture(scope="module")
+def system_staged(tmp_path_factory: pytest.TempPathFactory) -> Staged:
+    directory = tmp_path_factory.mktemp("ngsystem-sources")
+    return Staged(directory, tuple(stage_sources(NGSYSTEM, directory)))
+
+
+def build(staged: Staged, flags: Sequence[str], output: Path, harness: Path = HARNESS) -> Path:
     """Compile the harness with every staged C file; fail the test on any diagnostic."""
     command = [
         compiler(), *BASE_FLAGS, *WARNINGS, *flags,
         "-I", str(staged.directory), "-I", str(fmi_headers_dir()),
-        *(str(staged.directory / name) for name in staged.c_files), str(HARNESS),
+        *(str(staged.directory / name) for name in staged.c_files), str(harness),
         "-o", str(output), "-lm",
     ]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
@@ -116,6 +124,17 @@ def test_harness_address_undefined_sanitizers(staged: Staged, tmp_path: Path):
     assert "Sanitizer" not in result.stderr, result.stderr
 
 
+@pytest.mark.parametrize("flags", [("-O2",), ("-O1", *SANITIZERS)], ids=["plain", "asan-ubsan"])
+def test_system_harness(system_staged: Staged, tmp_path: Path, flags: tuple[str, ...]):
+    binary = build(system_staged, flags, tmp_path / "system_harness", SYSTEM_HARNESS)
+    result = run([str(binary)])
+    n = assert_all_passed(result, " ".join(flags))
+    assert n >= 45, result.stdout
+    for group in ("parameters", "coupling", "failure", "state", "threads"):
+        assert f"# {group}\n" in result.stdout, group
+    assert "Sanitizer" not in result.stderr, result.stderr
+
+
 def test_harness_rejects_unknown_group(staged: Staged, tmp_path: Path):
     binary = build(staged, ["-O0"], tmp_path / "harness_o0")
     result = run([str(binary), "no-such-group"])
@@ -147,11 +166,11 @@ def _without_aslr(command: list[str]) -> list[str] | None:
     return [setarch, platform.machine(), "-R", *command] if setarch else None
 
 
-def test_harness_thread_sanitizer(staged: Staged, tmp_path: Path):
+def _run_threads_under_tsan(staged: Staged, tmp_path: Path, harness: Path) -> None:
     reason = _tsan_unavailable(tmp_path)
     if reason is not None:
         pytest.skip(reason)
-    binary = build(staged, ["-O1", "-fsanitize=thread"], tmp_path / "harness_tsan")
+    binary = build(staged, ["-O1", "-fsanitize=thread"], tmp_path / "harness_tsan", harness)
     command = [str(binary), "threads"]
     result = run(command)
     started = any(line.startswith(("ok", "FAIL")) for line in result.stdout.splitlines())
@@ -166,3 +185,11 @@ def test_harness_thread_sanitizer(staged: Staged, tmp_path: Path):
                         f"{result.stderr.strip()[-300:]}")
     assert_all_passed(result, "ThreadSanitizer")
     assert "ThreadSanitizer" not in result.stderr, result.stderr
+
+
+def test_harness_thread_sanitizer(staged: Staged, tmp_path: Path):
+    _run_threads_under_tsan(staged, tmp_path, HARNESS)
+
+
+def test_system_harness_thread_sanitizer(system_staged: Staged, tmp_path: Path):
+    _run_threads_under_tsan(system_staged, tmp_path, SYSTEM_HARNESS)
