@@ -212,6 +212,23 @@ def test_container_passes_fmpy_validation(fmu_dir, tmp_path):
     assert interface <= native
 
 
+def test_build_makes_the_container_only_on_request(tmp_path):
+    from ngfmu.fmu import build
+
+    dist = tmp_path / "dist"
+    assert build.main(["--dist", str(dist), "--model", "NGDrift", "--model", "NGCompensator",
+                       "--linux-only"]) == 0
+    assert not (dist / "container").exists()
+    assert build.main(["--dist", str(dist), "--model", "NGDrift", "--model", "NGCompensator",
+                       "--linux-only", "--container"]) == 0
+    container = dist / "container" / "NGSystem.fmu"
+    assert container.is_file()
+    assert not (dist / "NGSystem.fmu").exists()  # the native one is its own model
+    md = fmpy.read_model_description(str(container))
+    assert md.generationTool != fmpy.read_model_description(str(dist / "NGDrift.fmu")
+                                                            ).generationTool
+
+
 def test_run_scenario_writes_csv_and_plots(fmu_dir, tmp_path):
     scenario = Scenario(days=0.25, step_s=1800.0, engine="driver", name="short")
     written = system.run_scenario(scenario, fmu_dir, tmp_path / "out", progress=False)
