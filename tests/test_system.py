@@ -237,3 +237,31 @@ def test_run_scenario_writes_csv_and_plots(fmu_dir, tmp_path):
     assert len(table) == scenario.n_steps + 1
     for kind in ("axes", "residual"):
         assert written[kind].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_system_command_runs_the_new_engines(fmu_dir, tmp_path, capsys):
+    from ngfmu.cli import main
+
+    finals = {}
+    for engine in ("coupled", "osp", "driver"):
+        code = main(["system", str(EXAMPLES / "miscalibrated.toml"), "--engine", engine,
+                     "--out", str(tmp_path / engine), "--dist", str(fmu_dir), "--quiet"])
+        assert code == 0
+        out = capsys.readouterr().out
+        assert f"engine {engine}, method second, 720 steps of 600 s" in out
+        finals[engine] = np.genfromtxt(tmp_path / engine / "results.csv", delimiter=",",
+                                       names=True)[-1]
+    assert finals["coupled"].tolist() == finals["driver"].tolist()
+    assert finals["osp"].tolist() == finals["driver"].tolist()
+
+
+def test_system_command_osp_refuses_another_method_in_one_line(fmu_dir, tmp_path, capsys):
+    from ngfmu.cli import main
+
+    path = _write(tmp_path, "[compensator]\nmethod = 'numerical'\n[run]\nengine = 'osp'\n")
+    code = main(["system", str(path), "--out", str(tmp_path / "out"), "--dist", str(fmu_dir),
+                 "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "[compensator] method = 'numerical': engine osp runs only 'second'" in err
