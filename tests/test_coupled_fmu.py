@@ -186,3 +186,24 @@ def test_fmu_state_round_trip_is_bit_exact(ngsystem_fmu, method):
     assert np.array_equal(np.array(again), np.array(ahead))
     assert np.array_equal(np.array(elsewhere), np.array(ahead))
     assert np.array(ahead)[0].tolist() != np.array(ahead)[-1].tolist()
+
+
+def test_a_composite_needs_every_input_linked_and_links_from_outputs():
+    from ngfmu.fmu.variables import composite_spec
+
+    with pytest.raises(ValueError, match=r"NGCompensator\.k_meas_x is an input no link feeds"):
+        composite_spec("Broken", "no links", "models/NGSystem/ngsystem.c",
+                       (NGDRIFT, NGCOMPENSATOR), ())
+    with pytest.raises(ValueError, match="is not output -> input"):
+        composite_spec("Broken", "backwards", "models/NGSystem/ngsystem.c",
+                       (NGDRIFT, NGCOMPENSATOR), (("NGDrift", "m11", "NGCompensator", "k_meas_x"),))
+
+
+def test_the_system_declares_its_parts_and_compiles_their_core_once():
+    assert [p.identifier for p in NGSYSTEM.parts] == ["NGDrift", "NGCompensator"]
+    assert [link[1:4:2] for link in NGSYSTEM.links] == [("k_x", "k_meas_x"),
+                                                      ("k_y", "k_meas_y"), ("k_z", "k_meas_z")]
+    assert len(set(NGSYSTEM.sources)) == len(NGSYSTEM.sources)
+    core = {s for p in NGSYSTEM.parts for s in p.sources if s.startswith("core/")}
+    assert core == {s for s in NGSYSTEM.sources if s.startswith("core/")}
+    assert NGSYSTEM.guid not in (NGDRIFT.guid, NGCOMPENSATOR.guid)
