@@ -1,4 +1,4 @@
-"""The gyro + compensator system: scenario files and the three coupling engines."""
+"""The gyro + compensator system: scenario files and the coupling engines."""
 
 from __future__ import annotations
 
@@ -17,10 +17,13 @@ from ngfmu.run import system
 from ngfmu.run.scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-ENGINES = ("driver", "ssp", "container")
+ENGINES = ("driver", "ssp", "container", "coupled", "osp")
 
 AGREEMENT = 1e-14
 """Largest |difference| allowed between engines in k and k_hat (observed: 0, bit-identical)."""
+
+OSP_AGREEMENT = 1e-9
+"""Largest |difference| (rad) of the osp engine from the driver on the examples (observed: 0)."""
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -38,7 +41,7 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("[run]\ndays = 0\n", "[run] days = 0: must be > 0"),
     ("[run]\nstep_s = -600\n", "[run] step_s = -600: must be > 0"),
     ("[run]\ndays = 1\nstep_s = 90000\n", "[run] step_s = 90000: must be at most"),
-    ("[run]\nengine = 'fmpy'\n", "[run] engine = 'fmpy': must be one of ssp | container"),
+    ("[run]\nengine = 'fmpy'\n", "[run] engine = 'fmpy': must be one of ssp | coupled"),
     ("[run]\ndays = 'three'\n", "[run] days = 'three': must be a number"),
     ("[site]\nlatitude = 45\n", "[site] unknown key 'latitude'"),
     ("[plant]\nm11 = 0.01\n", "unknown table [plant]"),
@@ -132,7 +135,7 @@ def test_each_engine_runs_two_days(results, well_calibrated, engine):
     assert system.great_circle_angle(k[:1], k[-1:])[0] > math.radians(1.0)
 
 
-@pytest.mark.parametrize("engine", ["ssp", "container"])
+@pytest.mark.parametrize("engine", ["ssp", "container", "coupled", "osp"])
 def test_engines_agree_with_the_driver(results, engine):
     for name in (*system.AXIS, *system.PREDICTION, "residual"):
         difference = np.max(np.abs(results[engine][name] - results["driver"][name]))
@@ -167,6 +170,55 @@ def test_ssp_master_delays_the_measurement_by_one_step(well_calibrated, fmu_dir,
                                rtol=1e-12, atol=1e-16)
 
 
+@pytest.mark.parametrize("example", sorted(p.stem for p in EXAMPLES.glob("*.toml")))
+def test_osp_runs_every_example_as_the_driver(fmu_dir, example):
+    scenario = load_scenario(EXAMPLES / f"{example}.toml")
+    osp = system.run_engine(replace(scenario, engine="osp"), fmu_dir)
+    driver = system.run_engine(replace(scenario, engine="driver"), fmu_dir)
+    np.testing.assert_array_equal(osp["time"], driver["time"])
+    for name in (*system.AXIS, *system.PREDICTION, "residual"):
+        difference = np.max(np.abs(osp[name] - driver[name]))
+        assert difference <= OSP_AGREEMENT, (example, name, difference)
+
+
+def test_osp_delays_the_measurement_by_one_step(well_calibrated, fmu_dir):
+    """What run_osp corrects: libcosim's fixed-step algorithm feeds the compensator
+    k(t_i - h); at t_0 its initialization has passed k(t_0)."""
+    scenario = replace(well_calibrated, days=0.5, step_s=3600.0)
+    samples = system.osp_samples(scenario, fmu_dir, {"NGCompensator": ("residual",)})
+    own = samples["NGCompensator.residual"]
+    reference = system.run_driver(scenario, fmu_dir)
+    k = np.column_stack([reference[n] for n in system.AXIS])
+    k_hat = np.column_stack([reference[n] for n in system.PREDICTION])
+    assert len(own) == scenario.n_steps + 1
+    assert own[0] == 0.0
+    np.testing.assert_allclose(own[1:], system.great_circle_angle(k[:-1], k_hat[1:]),
+                               rtol=1e-12, atol=1e-16)
+    assert np.min(own[1:]) > 10 * np.max(reference["residual"])  # the delay shows
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"method": "first"}, "[compensator] method = 'first': engine osp runs only 'second'"),
+    ({"step_s": 600.0000000005}, "[run] step_s = 600.0000000005: engine osp needs a whole"),
+])
+def test_osp_refuses_what_libcosim_cannot_run(well_calibrated, fmu_dir, change, message):
+    with pytest.raises(ScenarioError) as error:
+        system.run_osp(replace(well_calibrated, **change), fmu_dir)
+    assert message in str(error.value)
+
+
+def test_osp_without_libcosimpy_is_one_line(well_calibrated, fmu_dir, monkeypatch):
+    import sys
+
+    from ngfmu.errors import UserError
+
+    monkeypatch.setitem(sys.modules, "libcosimpy", None)
+    with pytest.raises(UserError) as error:
+        system.run_osp(well_calibrated, fmu_dir)
+    assert "engine osp needs libcosimpy" in str(error.value)
+    assert "\n" not in str(error.value)
+
+
 def test_numerical_method_with_exact_coefficients(well_calibrated, fmu_dir):
     scenario = replace(well_calibrated, method="numerical", engine="driver")
     result = system.run_engine(scenario, fmu_dir)
@@ -191,6 +243,30 @@ def test_container_passes_fmpy_validation(fmu_dir, tmp_path):
     names = {v.name for v in fmpy.read_model_description(str(container)).modelVariables}
     assert {"NGDrift.m11", "NGCompensator.method", "NGDrift.k_x", "NGCompensator.k_hat_x",
             "NGCompensator.residual"} <= names
+    # the native NGSystem.fmu has every parameter and output: existing users keep working
+    interface = {v.name for v in fmpy.read_model_description(str(container)).modelVariables
+                 if v.causality in ("parameter", "output")}
+    native = {v.name for v in fmpy.read_model_description(
+        str(fmu_dir / "NGSystem.fmu")).modelVariables}
+    assert len(interface) > 30
+    assert interface <= native
+
+
+def test_build_makes_the_container_only_on_request(tmp_path):
+    from ngfmu.fmu import build
+
+    dist = tmp_path / "dist"
+    assert build.main(["--dist", str(dist), "--model", "NGDrift", "--model", "NGCompensator",
+                       "--linux-only"]) == 0
+    assert not (dist / "container").exists()
+    assert build.main(["--dist", str(dist), "--model", "NGDrift", "--model", "NGCompensator",
+                       "--linux-only", "--container"]) == 0
+    container = dist / "container" / "NGSystem.fmu"
+    assert container.is_file()
+    assert not (dist / "NGSystem.fmu").exists()  # the native one is its own model
+    md = fmpy.read_model_description(str(container))
+    assert md.generationTool != fmpy.read_model_description(str(dist / "NGDrift.fmu")
+                                                            ).generationTool
 
 
 def test_run_scenario_writes_csv_and_plots(fmu_dir, tmp_path):
@@ -255,3 +331,31 @@ def test_system_command_says_which_defaults_it_used(fmu_dir, tmp_path, capsys):
     assert "note: " in captured.err
     assert "[site] latitude_deg = 45" in captured.err
     assert "to 0.1 d" in captured.out
+
+
+def test_system_command_runs_the_new_engines(fmu_dir, tmp_path, capsys):
+    from ngfmu.cli import main
+
+    finals = {}
+    for engine in ("coupled", "osp", "driver"):
+        code = main(["system", str(EXAMPLES / "miscalibrated.toml"), "--engine", engine,
+                     "--out", str(tmp_path / engine), "--dist", str(fmu_dir), "--quiet"])
+        assert code == 0
+        out = capsys.readouterr().out
+        assert f"engine {engine}, method second, 720 steps of 600 s" in out
+        finals[engine] = np.genfromtxt(tmp_path / engine / "results.csv", delimiter=",",
+                                       names=True)[-1]
+    assert finals["coupled"].tolist() == finals["driver"].tolist()
+    assert finals["osp"].tolist() == finals["driver"].tolist()
+
+
+def test_system_command_osp_refuses_another_method_in_one_line(fmu_dir, tmp_path, capsys):
+    from ngfmu.cli import main
+
+    path = _write(tmp_path, "[compensator]\nmethod = 'numerical'\n[run]\nengine = 'osp'\n")
+    code = main(["system", str(path), "--out", str(tmp_path / "out"), "--dist", str(fmu_dir),
+                 "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "[compensator] method = 'numerical': engine osp runs only 'second'" in err

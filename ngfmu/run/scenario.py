@@ -21,7 +21,8 @@ Tables and keys (every key is optional; the default is given in brackets)::
     step_s = 600.0  # [600.0] communication step in seconds, > 0 and at most the run length;
                     #         it need not divide the run: the last step is then shorter
                     #         and the run ends exactly at `days`
-    engine = "ssp"  # ["ssp"] one of ssp | container | driver (see ngfmu.run.system)
+    engine = "ssp"  # ["ssp"] one of ssp | coupled | osp | container | driver
+                    #         (see ngfmu.run.system)
 
 An empty file (no table at all) is refused: it is nearly always the wrong file. A file
 without ``[gyro]``, ``[site]`` or ``[axis]``, or without some of their keys, runs on the
@@ -51,7 +52,7 @@ from ngfmu.fmu.variables import COEFFICIENT_BOUND, COMPENSATION_METHOD, DAY
 METHODS: tuple[str, ...] = tuple(name for name, _ in COMPENSATION_METHOD.items)
 """The compensation methods, in the order of their enumeration values 0..4."""
 
-ENGINES: tuple[str, ...] = ("ssp", "container", "driver")
+ENGINES: tuple[str, ...] = ("ssp", "coupled", "osp", "container", "driver")
 """The co-simulation engines of :mod:`ngfmu.run.system`."""
 
 COEFFICIENTS: tuple[str, ...] = ("m11", "m12", "m21", "m22")
