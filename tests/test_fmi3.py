@@ -58,10 +58,11 @@ def test_model_descriptions_keep_names_value_references_units_and_starts(fmu_dir
         for v2, v3 in pairs:
             assert [getattr(v3, f) for f in fields] == [getattr(v2, f) for f in fields]
         types = {v.name: v.type for v in three.modelVariables}
-        assert types["m11"] == "Float64"
-        if model == "NGCompensator":
-            assert types["method"] == "Enumeration"
-            assert types["regime"] == "Int32"
+        prefix = {"NGSystem": "NGCompensator."}.get(model, "")
+        assert types[f"{'NGDrift.' if prefix else ''}m11"] == "Float64"
+        if model in ("NGCompensator", "NGSystem"):
+            assert types[f"{prefix}method"] == "Enumeration"
+            assert types[f"{prefix}regime"] == "Int32"
         assert [u.variable.name for u in three.outputs] == [u.variable.name for u in two.outputs]
         assert (three.modelExchange is None) == (spec.model_exchange is not None)
     drift = fmpy.read_model_description(str(_fmi3(fmu_dir, "NGDrift")))

@@ -219,8 +219,8 @@ def build_batch_runner(dist: Path = DEFAULT_DIST) -> Path:
 def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
               extra_flags: Sequence[str] = (), cross: bool = True,
               container: bool = False) -> list[Path]:
-    """Build the FMUs named in ``models`` into ``dist``, and the FMI 3.0 editions of the
-    single models into ``dist/fmi3``; by default all of them, the coupled NGSystem.fmu
+    """Build the FMUs named in ``models`` into ``dist``, and their FMI 3.0 editions into
+    ``dist/fmi3``; by default all of them, the coupled NGSystem.fmu
     (composed natively from the C glue of its parts) among them, and the Monte Carlo batch
     runner ngfmu_batch.so.
 
@@ -232,8 +232,7 @@ def build_all(dist: Path = DEFAULT_DIST, models: Sequence[str] | None = None,
     if unknown:
         raise BuildError(f"unknown model(s) {unknown}; known: {sorted(MODELS)}")
     built = [build_fmu(MODELS[name], dist, extra_flags, cross) for name in names]
-    built += [build_fmu_fmi3(MODELS[name], dist, extra_flags) for name in names
-              if not MODELS[name].parts]
+    built += [build_fmu_fmi3(MODELS[name], dist, extra_flags) for name in names]
     if models is None and not extra_flags:
         built.append(build_batch_runner(dist))
     if container:
