@@ -39,7 +39,7 @@ static double now_ns(void) {
     return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
 }
 
-static const DriftEstimate CASE = {0.01, 0.01, 0.01, 0.01, 0.7853981633974483, 0.8726646259971648, 0.0};
+static const DriftEstimate CASE = {0.01, 0.01, 0.01, 0.01, 0.7853981633974483, 0.8726646259971648, 0.0, {0}, {0}};
 
 typedef struct {
     FirstApproximation fa;

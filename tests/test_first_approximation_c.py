@@ -33,7 +33,8 @@ from ngfmu.models import compensation as cm
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
 SHIM = ROOT / "tests" / "c" / "first_approximation_shim.c"
-SOURCES = (CORE / "first_approximation.c", CORE / "drift_field.c", SHIM)
+SOURCES = (CORE / "first_approximation.c", CORE / "harmonic_first.c", CORE / "harmonic_terms.c",
+           CORE / "drift_field.c", SHIM)
 WIDTH = 15  # doubles per result, see the shim
 TOL_MU = 1e-13
 TOL_SIGMA = 1e-13  # times max(1, |sigma-bar|): sigma-bar reaches ~1e4 rad at tau = 1e4

@@ -13,7 +13,54 @@ typedef struct {
     double m11, m12, m21, m22; /* estimated drift coefficients (dimensionless) */
     double latitude;           /* rad */
     double rho0, sigma0;       /* initial axis, rad */
+    double m1h[4], m2h[4];     /* m13 ... m16 and m23 ... m26 (harmonics.md), 0 by default */
 } DriftEstimate;
+
+/* 1 if a harmonic above the second is non-zero. */
+int drift_estimate_has_harmonics(const DriftEstimate *p);
+/* m1 = m11 ... m16, m2 = m21 ... m26. */
+void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]);
+
+/* ---- method 1 with the higher harmonics (harmonic_first.c) --------------------
+ * mu-bar' = F(mu) = (1 - mu^2) b(mu), sigma-bar' = G(mu) (harmonics.md; b, G from
+ * harmonic_terms.c), closed form by partial fractions over the roots of F, inverted by a
+ * safeguarded Newton in w = ln|mu* - mu-bar| (mu* the equilibrium mu-bar tends to). */
+
+#define HF_MAX_ROOTS 6 /* the roots of b (degree <= 5) and the pole that is not mu* */
+
+typedef struct {
+    int regime;       /* see harmonic_first_init */
+    double mu_star;   /* see harmonic_first_init */
+    int moving;       /* 0: mu-bar stays at mu0 (an equilibrium, or b = 0) */
+    double mu0, nu0, sigma0;
+    double one_m0, one_p0; /* 1 - mu0, 1 + mu0 (from rho0, without cancellation) */
+    double g_rate;    /* sigma-bar' while mu-bar stays: G(mu0) or G(mu*) after the cap */
+    double target;    /* mu*, the equilibrium mu-bar tends to (a root of F) */
+    double dir;       /* sign(mu* - mu0) */
+    double w0;        /* ln|mu* - mu0| */
+    double rate_tau, rate_sigma; /* residues of 1/F and G/F at mu* */
+    int n_roots;      /* the other roots r_i of F (complex ones with both conjugates) */
+    double dist_re[HF_MAX_ROOTS], dist_im[HF_MAX_ROOTS]; /* mu0 - r_i */
+    double res_re[HF_MAX_ROOTS], res_im[HF_MAX_ROOTS];   /* residue of 1/F at r_i */
+    double sres_re[HF_MAX_ROOTS], sres_im[HF_MAX_ROOTS]; /* residue of G/F at r_i */
+    int n_poly;       /* sigma-bar: + sum_d poly[d] (mu - mu0)^(d+1), the polynomial part */
+    double poly[6];
+    double w_min, tau_cap, sigma_cap; /* beyond tau_cap mu-bar is at mu* to machine precision */
+} HarmonicFirst;
+
+/* Regime (harmonics.md; for two harmonics the codes of first_approximation_regime):
+ * 1 to the north pole, 2 to the south pole, with no equilibrium in (-1, 1) behind the
+ * axis; 3 to a stable equilibrium mu* in (-1, 1) (also: the axis starts on it);
+ * 4 to a pole, away from the equilibrium mu* in (-1, 1) behind it (also: the axis starts on
+ * an unstable one); 5 to (or on) a multiple root mu* of F in (-1, 1) (semi-stable);
+ * 0 a multiple root of F at a pole (b(1) = 0 or b(-1) = 0). An axis on a pole moves as from
+ * just off it. mu_star: the equilibrium of the regime (1, 2: the pole, or mu0 on a pole).
+ * Exactly on a multiple root the closed form is not used: mu-bar stays (regime 5), and
+ * where the axis tends to one from the side it approaches algebraically, slowly; there
+ * the partial fractions lose accuracy like the inverse distance of the nearby roots. */
+void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p);
+/* mu-bar, nu-bar, sigma-bar at tau >= 0 (tau <= 0: the initial values). */
+void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double *nu, double *sigma);
 
 /* ---- method 1: first approximation (3.1), closed form ----------------------- */
 
@@ -22,6 +69,8 @@ typedef struct {
     double f1mu, f2mu, f1sigma, f2sigma; /* coefficients of (3.1), per unit tau */
     double z0;                           /* atanh(cos rho0); +-inf at a pole */
     int on_pole;                         /* rho0 is 0 or pi: the axis stays there */
+    int harmonics;                       /* a harmonic above the second: h is used */
+    HarmonicFirst h;
 } FirstApproximation;
 
 void first_approximation_init(FirstApproximation *fa, const DriftEstimate *p);

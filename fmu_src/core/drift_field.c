@@ -9,6 +9,42 @@ void drift_field_init(DriftField *field, double m11, double m12, double m21, dou
     field->m22 = m22;
     field->sin_lat = sin(latitude);
     field->cos_lat = cos(latitude);
+    field->n_harmonics = 2;
+    for (int j = 0; j < DRIFT_HARMONICS; j++) field->alpha[j] = field->beta[j] = 0.0;
+    field->alpha[0] = m11;
+    field->alpha[1] = -m12;
+    field->beta[0] = m21;
+    field->beta[1] = -m22;
+}
+
+void drift_field_set_harmonics(DriftField *field, const double m1[DRIFT_HARMONICS], const double m2[DRIFT_HARMONICS]) {
+    field->m11 = m1[0];
+    field->m12 = m1[1];
+    field->m21 = m2[0];
+    field->m22 = m2[1];
+    field->n_harmonics = 2;
+    for (int j = 0; j < DRIFT_HARMONICS; j++) {
+        const double sign = j % 2 == 0 ? 1.0 : -1.0;
+        field->alpha[j] = sign * m1[j];
+        field->beta[j] = sign * m2[j];
+        if (j >= 2 && (m1[j] != 0.0 || m2[j] != 0.0)) field->n_harmonics = j + 1;
+    }
+}
+
+void drift_field_ab(const DriftField *field, double c, double *a, double *b) {
+    /* Clenshaw for sum_j x_j U_j(c): b_j = x_j + 2c b_{j+1} - b_{j+2}, the sum is b_0 */
+    const double two_c = 2.0 * c;
+    double a1 = 0.0, a2 = 0.0, b1 = 0.0, b2 = 0.0;
+    for (int j = field->n_harmonics - 1; j >= 0; j--) {
+        const double a0 = field->alpha[j] + two_c * a1 - a2;
+        const double b0 = field->beta[j] + two_c * b1 - b2;
+        a2 = a1;
+        a1 = a0;
+        b2 = b1;
+        b1 = b0;
+    }
+    *a = a1;
+    *b = b1;
 }
 
 void drift_up(const DriftField *field, double tau, double up[3]) {
@@ -19,8 +55,13 @@ void drift_up(const DriftField *field, double tau, double up[3]) {
 
 void drift_torque(const DriftField *field, const double up[3], const double k[3], double m[3]) {
     const double c = k[0] * up[0] + k[1] * up[1] + k[2] * up[2];
-    const double a = field->m11 - 2.0 * field->m12 * c;
-    const double b = field->m21 - 2.0 * field->m22 * c;
+    double a, b;
+    if (field->n_harmonics <= 2) {
+        a = field->m11 - 2.0 * field->m12 * c;
+        b = field->m21 - 2.0 * field->m22 * c;
+    } else {
+        drift_field_ab(field, c, &a, &b);
+    }
     const double up_x_k[3] = {up[1] * k[2] - up[2] * k[1], up[2] * k[0] - up[0] * k[2],
                               up[0] * k[1] - up[1] * k[0]};
     /* up |k|^2 - k c = k x (up x k) equals up - k c on the sphere and stays tangent off it:

@@ -6,18 +6,35 @@
 #ifndef DRIFT_FIELD_H
 #define DRIFT_FIELD_H
 
+/* Harmonics of the torque in gamma (harmonics.md): m_i1 ... m_i6. */
+#define DRIFT_HARMONICS 6
+
 typedef struct {
     double m11, m12, m21, m22; /* dimensionless drift coefficients */
     double sin_lat, cos_lat;   /* of the site latitude */
+    /* harmonics.md: A(c) = sum_j alpha[j-1] U_{j-1}(c), B(c) likewise with beta, where
+     * alpha[j-1] = (-1)^(j+1) m_1j, beta[j-1] = (-1)^(j+1) m_2j. Used only when
+     * n_harmonics > 2 (a higher coefficient is non-zero); up to 2 the torque is the
+     * two-harmonic formula, bit for bit. */
+    int n_harmonics;
+    double alpha[DRIFT_HARMONICS], beta[DRIFT_HARMONICS];
 } DriftField;
 
+/* The two-harmonic field (m_13 ... m_26 zero). */
 void drift_field_init(DriftField *field, double m11, double m12, double m21, double m22, double latitude);
+/* Sets every harmonic, m1[j-1] = m_1j and m2[j-1] = m_2j (j = 1 ... DRIFT_HARMONICS), of a
+ * field made by drift_field_init; n_harmonics becomes the highest j with a non-zero
+ * coefficient, at least 2. */
+void drift_field_set_harmonics(DriftField *field, const double m1[DRIFT_HARMONICS], const double m2[DRIFT_HARMONICS]);
+/* A(c) and B(c) of harmonics.md (Clenshaw's recurrence over n_harmonics terms). */
+void drift_field_ab(const DriftField *field, double c, double *a, double *b);
 
 /* Local vertical in the inertial frame xi at dimensionless time tau. */
 void drift_up(const DriftField *field, double tau, double up[3]);
 
-/* m = (m11 - 2 m12 c)(up x k) + (m21 - 2 m22 c)(up |k|^2 - k c), c = k.up: on the unit
- * sphere the torque of model.md, and tangent to every sphere |k| = const. */
+/* m = A(c)(up x k) + B(c)(up |k|^2 - k c), c = k.up (two harmonics: A = m11 - 2 m12 c,
+ * B = m21 - 2 m22 c): on the unit sphere the torque of model.md and harmonics.md, and
+ * tangent to every sphere |k| = const. */
 void drift_torque(const DriftField *field, const double up[3], const double k[3], double m[3]);
 
 /* Right-hand side in the form the integrator takes; ctx is a const DriftField *. */

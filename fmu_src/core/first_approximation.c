@@ -41,6 +41,7 @@
  * Method 2 near the poles: see improved_first_approximation_axis.
  */
 #include <math.h>
+#include <string.h>
 
 #include "compensation.h"
 
@@ -352,12 +353,21 @@ void first_approximation_init(FirstApproximation *fa, const DriftEstimate *p) {
     const double mu0 = cos(p->rho0), nu0 = fabs(sin(p->rho0));
     fa->on_pole = nu0 == 0.0 || fabs(mu0 / nu0) > sinh(Z_MAX);
     fa->z0 = fa->on_pole ? (mu0 > 0 ? HUGE_VAL : -HUGE_VAL) : asinh(mu0 / nu0);
+    fa->harmonics = drift_estimate_has_harmonics(p);
+    if (fa->harmonics)
+        harmonic_first_init(&fa->h, p);
+    else
+        memset(&fa->h, 0, sizeof fa->h);
 }
 
 void first_approximation_eval(const FirstApproximation *fa, double tau, double *mu, double *nu, double *sigma) {
     const double mu0 = cos(fa->p.rho0), sin_rho0 = sin(fa->p.rho0);
     const double nu0 = fabs(sin_rho0);
     const double sigma0 = sin_rho0 < 0 ? fa->p.sigma0 + PI_ : fa->p.sigma0;
+    if (fa->harmonics) {
+        harmonic_first_eval(&fa->h, tau, mu, nu, sigma);
+        return;
+    }
     if (tau == 0.0) { /* the initial axis exactly */
         *mu = mu0;
         *nu = nu0;
@@ -375,6 +385,7 @@ void first_approximation_eval(const FirstApproximation *fa, double tau, double *
 }
 
 int first_approximation_regime(const FirstApproximation *fa) {
+    if (fa->harmonics) return fa->h.regime;
     const double f1 = fa->f1mu, f2 = fa->f2mu;
     if (fabs(f1) > fabs(f2)) return f1 > 0 ? 1 : 2;
     if (fabs(f1) < fabs(f2)) return f2 > 0 ? 3 : 4;
@@ -382,6 +393,7 @@ int first_approximation_regime(const FirstApproximation *fa) {
 }
 
 double first_approximation_mu_star(const FirstApproximation *fa) {
+    if (fa->harmonics) return fa->h.mu_star;
     const double a = fa->f1mu, b = fa->f2mu;
     if (fabs(a) < fabs(b)) return a / b; /* regimes 3 and 4 */
     /* compensation.limit_mu without an interior equilibrium */

@@ -147,6 +147,12 @@ def _coefficient(name: str, description: str) -> Variable:
                     minimum=-COEFFICIENT_BOUND, maximum=COEFFICIENT_BOUND)
 
 
+def _estimate(v: Variable) -> Variable:
+    return Variable(v.name, v.type, v.causality, v.variability,
+                    "Estimate of the " + v.description[0].lower() + v.description[1:],
+                    start=v.start, minimum=v.minimum, maximum=v.maximum)
+
+
 def _output(name: str, description: str, unit: str | None = None,
             display_unit: str | None = None, depends_on: tuple[str, ...] = ()) -> Variable:
     return Variable(name, "Real", "output", "continuous", description,
@@ -162,6 +168,21 @@ DRIFT_COEFFICIENTS = (
     _coefficient("m21", "Non-conservative drift coefficient of sin(gamma)"),
     _coefficient("m22", "Non-conservative drift coefficient of sin(2 gamma)"),
 )
+
+HARMONIC_COEFFICIENTS = tuple(
+    Variable(f"m{i}{j}", "Real", "parameter", "fixed",
+             f"{kind} drift coefficient of sin({j} gamma), sign (-1)^(j+1) as harmonics.md "
+             "(dimensionless, torque / (I*Omega*U))", start=0.0,
+             minimum=-COEFFICIENT_BOUND, maximum=COEFFICIENT_BOUND)
+    for i, kind in ((1, "Conservative"), (2, "Non-conservative")) for j in range(3, 7))
+"""m13 ... m16 and m23 ... m26 (harmonics.md), default 0. They come after every other
+variable so that the value references of the two-harmonic model stay as they were."""
+
+HARMONICS = 6
+"""Harmonics of the torque in gamma that the FMUs take: m_i1 ... m_i6."""
+
+ALL_COEFFICIENTS = ("m11", "m12", "m21", "m22", *(v.name for v in HARMONIC_COEFFICIENTS))
+"""Every drift coefficient of the FMUs, in value-reference order."""
 
 SITE_AND_AXIS = (
     _angle("latitude", "Geographic latitude of the gyro site, in [-pi/2, pi/2]",
@@ -197,7 +218,8 @@ NGDRIFT = ModelSpec(
     identifier="NGDrift",
     description="Drift of the rotor axis of a non-contact gyroscope fixed to the rotating "
     "Earth under the suspension torque (m11, m12 conservative; m21, m22 non-conservative)",
-    variables=(TIME, *DRIFT_COEFFICIENTS, *SITE_AND_AXIS, TOLERANCE, *AXIS_OUTPUTS),
+    variables=(TIME, *DRIFT_COEFFICIENTS, *SITE_AND_AXIS, TOLERANCE, *AXIS_OUTPUTS,
+               *HARMONIC_COEFFICIENTS),
     sources=("models/NGDrift/ngdrift.c", "core/drift_propagator.c", "core/drift_field.c",
              "core/dop853.c"),
 )
@@ -229,9 +251,7 @@ NGCOMPENSATOR = ModelSpec(
     "with the measured axis",
     variables=(
         TIME,
-        *(Variable(v.name, v.type, v.causality, v.variability,
-                   "Estimate of the " + v.description[0].lower() + v.description[1:], start=v.start,
-                   minimum=v.minimum, maximum=v.maximum) for v in DRIFT_COEFFICIENTS),
+        *(_estimate(v) for v in DRIFT_COEFFICIENTS),
         *SITE_AND_AXIS,
         TOLERANCE,
         Variable("method", "Enumeration", "parameter", "fixed",
@@ -251,16 +271,21 @@ NGCOMPENSATOR = ModelSpec(
                 "the inputs were set)", "rad", "arcsec", depends_on=_MEASURED_NAMES),
         Variable("regime", "Integer", "output", "discrete",
                  "Regime of (3.1): 1 to the north pole, 2 to the south pole, 3 to mu_star, "
-                 "4 away from mu_star to a pole, 0 on a boundary |f1mu| = |f2mu|",
+                 "4 away from mu_star to a pole, 0 on a boundary |f1mu| = |f2mu|; with higher "
+                 "harmonics (harmonics.md) the same codes for the equilibrium of F the axis "
+                 "tends to from its start, 5 a multiple root of F (semi-stable), 0 a "
+                 "multiple root at a pole",
                  depends_on=()),
         Variable("mu_star", "Real", "output", "discrete",
                  "The equilibrium mu* = f1mu/f2mu of (3.1) in regimes 3 (stable) and 4 "
                  "(unstable); in the other regimes, which have none, the limit of cos(rho) "
                  "of (3.1) as time goes on (+1 or -1: the pole the axis tends to)",
                  depends_on=()),
+        *(_estimate(v) for v in HARMONIC_COEFFICIENTS),
     ),
     sources=("models/NGCompensator/ngcompensator.c", "core/first_approximation.c",
-             "core/second_approximation.c", "core/second_order_terms.c",
+             "core/harmonic_first.c", "core/harmonic_terms.c", "core/second_approximation.c",
+             "core/second_order_terms.c",
              "core/drift_propagator.c", "core/drift_field.c", "core/dop853.c"),
     enumerations=(COMPENSATION_METHOD,),
 )

@@ -15,6 +15,8 @@ Conventions and units
 * The local vertical is up(tau) = (cos phi cos tau, cos phi sin tau, sin phi), phi the latitude
   in radians; gravity is g = -up.
 * The drift coefficients m11, m12, m21, m22 are dimensionless (normalised by I*Omega*U).
+  The higher harmonics m13 ... m16, m23 ... m26 (harmonics.md) multiply
+  (-1)^(j+1) sin(j gamma), like m11 (+sin gamma) and m12 (-sin 2 gamma); they default to 0.
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ class DriftParameters:
         m12: rotor ellipticity coefficient (dimensionless, conservative part).
         m21: first non-conservative coefficient (dimensionless).
         m22: second non-conservative coefficient (dimensionless).
+        m13 ... m16, m23 ... m26: conservative and non-conservative coefficients of the
+            harmonics 3 ... 6 in gamma (dimensionless, harmonics.md; default 0).
         latitude: geographic latitude phi of the base, rad, in [-pi/2, pi/2].
         rho0: initial polar distance rho0 of the axis from xi3, rad, in [0, pi].
         sigma0: initial azimuth sigma0 of the axis from xi1, rad (any finite value).
@@ -70,6 +74,14 @@ class DriftParameters:
     rho0: float = 0.0
     sigma0: float = 0.0
     earth_rate: float = _EARTH_RATE_DEFAULT
+    m13: float = 0.0
+    m14: float = 0.0
+    m15: float = 0.0
+    m16: float = 0.0
+    m23: float = 0.0
+    m24: float = 0.0
+    m25: float = 0.0
+    m26: float = 0.0
 
     def __post_init__(self) -> None:
         """Coerce every field to ``float`` and validate its range.
@@ -92,6 +104,8 @@ class DriftParameters:
             "m12": (-math.inf, math.inf, "a finite real number"),
             "m21": (-math.inf, math.inf, "a finite real number"),
             "m22": (-math.inf, math.inf, "a finite real number"),
+            **{f"m{i}{j}": (-math.inf, math.inf, "a finite real number")
+               for i in (1, 2) for j in range(3, 7)},
             "latitude": (-half_pi, half_pi, "[-pi/2, pi/2] rad"),
             "rho0": (0.0, math.pi, "[0, pi] rad"),
             "sigma0": (-math.inf, math.inf, "a finite real number (rad)"),
@@ -106,6 +120,11 @@ class DriftParameters:
                 raise ValueError(
                     f"DriftParameters.{name} = {value!r} is out of range; valid range: {text}"
                 )
+
+    def harmonics(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(m11, ..., m16) and (m21, ..., m26), dimensionless."""
+        return (tuple(getattr(self, f"m1{j}") for j in range(1, 7)),
+                tuple(getattr(self, f"m2{j}") for j in range(1, 7)))
 
     def initial_axis(self) -> _FloatArray:
         """Initial unit axis in xi (dimensionless).
@@ -140,6 +159,9 @@ def torque_vector(k: npt.ArrayLike, tau: npt.ArrayLike, p: DriftParameters) -> _
     m = (m11 - 2 m12 c)(up x k) + (m21 - 2 m22 c)(up - k c),  c = k.up = cos gamma,
 
     using k x g = up x k (g = -up), sin gamma e1 = k x g, sin gamma e2 = up - k cos gamma.
+    With higher harmonics (harmonics.md) the two factors are A(c) and B(c),
+    sum_j (-1)^(j+1) m_ij sin(j gamma)/sin(gamma), evaluated here by the forward recurrence
+    of sin(j gamma)/sin(gamma) = U_{j-1}(c) (regular at c = +-1).
 
     Args:
         k: axis vector(s) in xi, shape (..., 3) (normally unit length).
@@ -152,13 +174,34 @@ def torque_vector(k: npt.ArrayLike, tau: npt.ArrayLike, p: DriftParameters) -> _
     k_arr = np.asarray(k, dtype=float)
     up = up_vector(tau, p.latitude)
     c = np.sum(k_arr * up, axis=-1, keepdims=True)
-    a = p.m11 - 2.0 * p.m12 * c
-    b = p.m21 - 2.0 * p.m22 * c
+    m1, m2 = p.harmonics()
+    if any(m1[2:]) or any(m2[2:]):
+        a, b = _harmonic_factors(m1, m2, c)
+    else:
+        a = p.m11 - 2.0 * p.m12 * c
+        b = p.m21 - 2.0 * p.m22 * c
     return a * np.cross(up, k_arr) + b * (up - k_arr * c)
+
+
+def _harmonic_factors(m1: tuple[float, ...], m2: tuple[float, ...],
+                      c: _FloatArray) -> tuple[_FloatArray, _FloatArray]:
+    """A(c), B(c) = sum_j (-1)^(j+1) m_ij U_{j-1}(c) (dimensionless), U by its recurrence."""
+    u_prev, u = np.zeros_like(c), np.ones_like(c)
+    a = np.zeros_like(c)
+    b = np.zeros_like(c)
+    for j in range(1, len(m1) + 1):
+        sign = 1.0 if j % 2 else -1.0
+        a = a + sign * m1[j - 1] * u
+        b = b + sign * m2[j - 1] * u
+        u_prev, u = u, 2.0 * c * u - u_prev
+    return a, b
 
 
 def scalar_rhs(tau: float, mu: float, sigma: float, p: DriftParameters) -> tuple[float, float]:
     """Right-hand side (mu', sigma') of the paper's expanded scalar form (2.2)-(2.3).
+
+    The higher harmonics m13 ... m26 add the terms of harmonics.md computed from sin(j gamma)
+    itself (not the Chebyshev form of the vector equation), an independent check of it.
 
     Transcribed exactly as printed in model.md, with theta = tau - sigma and nu = sqrt(1 - mu^2).
     The sigma' equation is singular at the poles nu = 0.
@@ -195,7 +238,22 @@ def scalar_rhs(tau: float, mu: float, sigma: float, p: DriftParameters) -> tuple
     sig12 = p.m12 * (mu * q + (2.0 * mu * mu - 1.0) * s2phi * cth / nu + mu * c2 * c2th)
     sig21 = p.m21 * cphi * sth / nu
     sig22 = -p.m22 * ((mu / nu) * s2phi * sth + c2 * s2th)
-    return (big_m11 + big_m12 + big_m21 + big_m22, sig11 + sig12 + sig21 + sig22)
+    dmu = big_m11 + big_m12 + big_m21 + big_m22
+    dsigma = sig11 + sig12 + sig21 + sig22
+    m1, m2 = p.harmonics()
+    if any(m1[2:]) or any(m2[2:]):
+        # harmonics.md from its definition, sin(j gamma) e_i: e1_z = -cphi nu sin(theta)/sin(gamma),
+        # e2_z = (sphi - c mu)/sin(gamma); for sigma' the components of k x e_i along xi3
+        cg = mu * sphi + nu * cphi * cth
+        gamma = math.acos(max(-1.0, min(1.0, cg)))
+        if math.sin(gamma) == 0.0:
+            raise ValueError("scalar form with higher harmonics: the axis is on the vertical")
+        e1, e2 = -cphi * nu * sth, sphi - cg * mu
+        for j in range(3, 7):
+            f = (1.0 if j % 2 else -1.0) * math.sin(j * gamma) / math.sin(gamma)
+            dmu += f * (m1[j - 1] * e1 + m2[j - 1] * e2)
+            dsigma += f * (m1[j - 1] * e2 - m2[j - 1] * e1) / (nu * nu)
+    return (dmu, dsigma)
 
 
 def _time_to_tau(p: DriftParameters, t: npt.ArrayLike) -> _FloatArray:

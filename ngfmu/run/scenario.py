@@ -4,6 +4,7 @@ Tables and keys (every key is optional; the default is given in brackets)::
 
     [gyro]          # true drift coefficients of the gyro (NGDrift), dimensionless, |m| <= 1
     m11 = 0.01      # [0.01]  likewise m12, m21, m22
+    m13 = 0.0       # [0.0]   higher harmonics (harmonics.md): m13 ... m16, m23 ... m26
 
     [compensator]   # the compensator's estimates (NGCompensator), |m| <= 1
     m11 = 0.01      # [the [gyro] value of the same coefficient: a perfectly calibrated compensator]
@@ -50,6 +51,16 @@ ENGINES: tuple[str, ...] = ("ssp", "container", "driver")
 """The co-simulation engines of :mod:`ngfmu.run.system`."""
 
 COEFFICIENTS: tuple[str, ...] = ("m11", "m12", "m21", "m22")
+"""The two-harmonic drift coefficients (default 0.01)."""
+
+HARMONICS: tuple[str, ...] = tuple(f"m{i}{j}" for i in (1, 2) for j in range(3, 7))
+"""The higher harmonics m13 ... m16, m23 ... m26 of harmonics.md (default 0)."""
+
+ALL_COEFFICIENTS: tuple[str, ...] = (*COEFFICIENTS, *HARMONICS)
+
+
+def _default_coefficients() -> dict[str, float]:
+    return {m: (0.01 if m in COEFFICIENTS else 0.0) for m in ALL_COEFFICIENTS}
 
 
 class ScenarioError(UserError, ValueError):
@@ -60,11 +71,10 @@ class ScenarioError(UserError, ValueError):
 class Scenario:
     """One gyro + compensator run. Angles in degrees, time in days and seconds."""
 
-    gyro: dict[str, float] = field(default_factory=lambda: dict.fromkeys(COEFFICIENTS, 0.01))
-    """True drift coefficients m11, m12, m21, m22 of NGDrift."""
-    compensator: dict[str, float] = field(
-        default_factory=lambda: dict.fromkeys(COEFFICIENTS, 0.01))
-    """The compensator's estimates of m11, m12, m21, m22."""
+    gyro: dict[str, float] = field(default_factory=_default_coefficients)
+    """True drift coefficients m11, m12, m21, m22 (and m13 ... m26) of NGDrift."""
+    compensator: dict[str, float] = field(default_factory=_default_coefficients)
+    """The compensator's estimates of m11, m12, m21, m22 (and m13 ... m26)."""
     method: str = "second"
     latitude_deg: float = 45.0
     rho0_deg: float = 50.0
@@ -110,8 +120,8 @@ class Scenario:
 
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
-    "gyro": COEFFICIENTS,
-    "compensator": (*COEFFICIENTS, "method"),
+    "gyro": ALL_COEFFICIENTS,
+    "compensator": (*ALL_COEFFICIENTS, "method"),
     "site": ("latitude_deg",),
     "axis": ("rho0_deg", "sigma0_deg"),
     "run": ("days", "step_s", "engine"),
@@ -170,9 +180,11 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario
         return data.get(table, {}).get(key, default)
 
     bound = COEFFICIENT_BOUND
-    gyro = {m: _in_range("gyro", m, get("gyro", m, 0.01), -bound, bound) for m in COEFFICIENTS}
+    defaults = _default_coefficients()
+    gyro = {m: _in_range("gyro", m, get("gyro", m, defaults[m]), -bound, bound)
+            for m in ALL_COEFFICIENTS}
     compensator = {m: _in_range("compensator", m, get("compensator", m, gyro[m]), -bound, bound)
-                   for m in COEFFICIENTS}
+                   for m in ALL_COEFFICIENTS}
     days = _positive("run", "days", get("run", "days", 3.0))
     step_s = _positive("run", "step_s", get("run", "step_s", 600.0))
     if step_s > days * DAY:

@@ -28,7 +28,7 @@ void fa_shim_batch(int n, const double *points, double *out) {
     for (int i = 0; i < n; i++) {
         const double *pt = points + 8 * i;
         double *r = out + FA_SHIM_WIDTH * i;
-        const DriftEstimate p = {pt[0], pt[1], pt[2], pt[3], pt[4], pt[5], pt[6]};
+        const DriftEstimate p = {pt[0], pt[1], pt[2], pt[3], pt[4], pt[5], pt[6], {0}, {0}};
         const double tau = pt[7];
         FirstApproximation fa;
         first_approximation_init(&fa, &p);

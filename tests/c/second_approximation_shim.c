@@ -31,7 +31,7 @@ int sa_shim_width(void) { return SA_SHIM_WIDTH; }
 int sa_shim_state_size(void) { return (int)sizeof(SecondApproximation); }
 
 int sa_shim_init(void *state, const double *c) {
-    const DriftEstimate p = {c[0], c[1], c[2], c[3], c[4], c[5], c[6]};
+    const DriftEstimate p = {c[0], c[1], c[2], c[3], c[4], c[5], c[6], {0}, {0}};
     SecondApproximation sa;
     const Dop853Status status = second_approximation_init(&sa, &p, c[7]);
     memcpy(state, &sa, sizeof sa);
@@ -53,7 +53,7 @@ int sa_shim_axis(void *state, double tau, double *row) {
 /* init + one prediction per tau (in order); returns the init status. On failure the
  * rows hold NaN and the status. */
 int sa_shim_run(const double *c, int n, const double *tau, double *out) {
-    const DriftEstimate p = {c[0], c[1], c[2], c[3], c[4], c[5], c[6]};
+    const DriftEstimate p = {c[0], c[1], c[2], c[3], c[4], c[5], c[6], {0}, {0}};
     SecondApproximation sa;
     const Dop853Status init = second_approximation_init(&sa, &p, c[7]);
     for (int i = 0; i < n; i++) {

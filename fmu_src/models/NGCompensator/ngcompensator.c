@@ -12,6 +12,11 @@ static void estimate_from_values(const ModelValues *v, DriftEstimate *p) {
     p->latitude = v->real[R_latitude];
     p->rho0 = v->real[R_rho0];
     p->sigma0 = v->real[R_sigma0];
+    const int higher1[4] = {R_m13, R_m14, R_m15, R_m16}, higher2[4] = {R_m23, R_m24, R_m25, R_m26};
+    for (int j = 0; j < 4; j++) {
+        p->m1h[j] = v->real[higher1[j]];
+        p->m2h[j] = v->real[higher2[j]];
+    }
 }
 
 /* The angle between the measured axis (as set) and the predicted axis now. */
@@ -73,7 +78,10 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
         status = second_approximation_init(&state->second, &p, tol);
     } else if (state->method == COMPENSATIONMETHOD_NUMERICAL) {
         DriftField field;
+        double m1[6], m2[6];
+        drift_estimate_harmonics(&p, m1, m2);
         drift_field_init(&field, p.m11, p.m12, p.m21, p.m22, p.latitude);
+        drift_field_set_harmonics(&field, m1, m2);
         status = drift_propagator_init(&state->numerical, &field, p.rho0, p.sigma0, tol);
     }
     if (status != DOP853_OK) {

@@ -15,7 +15,12 @@ static void write_outputs(ModelValues *v, const AxisSample *a) {
 }
 
 static void field_from_values(const ModelValues *v, DriftField *field) {
+    const double m1[DRIFT_HARMONICS] = {v->real[R_m11], v->real[R_m12], v->real[R_m13],
+                                        v->real[R_m14], v->real[R_m15], v->real[R_m16]};
+    const double m2[DRIFT_HARMONICS] = {v->real[R_m21], v->real[R_m22], v->real[R_m23],
+                                        v->real[R_m24], v->real[R_m25], v->real[R_m26]};
     drift_field_init(field, v->real[R_m11], v->real[R_m12], v->real[R_m21], v->real[R_m22], v->real[R_latitude]);
+    drift_field_set_harmonics(field, m1, m2);
 }
 
 ModelStatus model_initial_outputs(ModelValues *values, const ModelEnv *env) {

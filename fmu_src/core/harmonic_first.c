@@ -1,0 +1,387 @@
+/*
+ * Method 1 of the compensator with the higher harmonics of harmonics.md: the averaged
+ * equations mu-bar' = F(mu) = (1 - mu^2) b(mu), sigma-bar' = G(mu) (b and G, of degree
+ * <= 5, from the sympy derivation in harmonic_terms.c) in closed form, O(1) per output.
+ *
+ * Partial fractions. With the roots r_i of F (+-1 and the up to five roots of b, complex
+ * ones in conjugate pairs), all simple, 1/F = sum_i R_i/(mu - r_i), R_i = 1/F'(r_i), so
+ *   tau = sum_i R_i ln((mu - r_i)/(mu0 - r_i)),
+ *   sigma-bar - sigma0 = int P + sum_i S_i ln((mu - r_i)/(mu0 - r_i)),  S_i = G(r_i) R_i,
+ * P the polynomial part of G/F (non-zero only when deg G >= deg F). mu-bar moves
+ * monotonically from mu0 to mu*, the nearest real root of F in the direction of
+ * F(mu0): the other roots are never crossed, and ln((mu - r)/(mu0 - r)) = log1p(delta /
+ * (mu0 - r)), delta = mu - mu0, is on the principal branch (complex r: the argument of the
+ * ratio stays in (-pi, pi)). The term of mu* itself is R* (w - w0) with w = ln|mu* - mu|,
+ * the unknown: tau(w) = R* (w - w0) + (bounded), nearly linear in w, solved by a safeguarded
+ * Newton from w0 + tau/R* (a handful of iterations). w is kept >= W_MIN (|mu* - mu| about
+ * 1e-261; at a pole nu ~ 1e-130 as in first_approximation.c): from that tau_cap on, mu-bar
+ * stays and sigma-bar grows at G(mu*).
+ *
+ * Accuracy. mu0 - r for the poles from 2 sin^2(rho0/2) and 2 cos^2(rho0/2) (no
+ * cancellation near a pole); 1 -+ mu from e^w where mu* is that pole, else from 1 -+ mu0
+ * and delta = -dir e^w0 expm1(w - w0), so that nu keeps its relative accuracy however close
+ * to a pole the axis starts or ends. The roots of b: Aberth's iteration, polished by
+ * Newton's method on b; b's leading coefficients below 1e-13 of its largest are dropped
+ * (a root beyond ~1e13, whose terms are below the rounding). Near-coincident roots make
+ * R_i large and the sums cancel: the error grows like the inverse square of the distance
+ * of the roots (regime 5 at the limit, see compensation.h).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "compensation.h"
+#include "harmonic_terms.h"
+
+#define W_MIN (-600.0)
+#define Z_MAX 300.0
+#define N_COEF 6
+#define ROOT_MAX_ITER 500
+#define NEWTON_MAX_ITER 100
+#define TINY (4.0 * 2.220446049250313e-16)
+
+typedef struct {
+    double re, im;
+} Cx;
+
+static Cx cx(double re, double im) {
+    Cx z = {re, im};
+    return z;
+}
+static Cx cx_sub(Cx a, Cx b) { return cx(a.re - b.re, a.im - b.im); }
+static Cx cx_mul(Cx a, Cx b) { return cx(a.re * b.re - a.im * b.im, a.re * b.im + a.im * b.re); }
+static Cx cx_div(Cx a, Cx b) {
+    /* Smith's algorithm: no overflow for large |b| */
+    if (fabs(b.re) >= fabs(b.im)) {
+        const double r = b.im / b.re, d = b.re + b.im * r;
+        return cx((a.re + a.im * r) / d, (a.im - a.re * r) / d);
+    }
+    const double r = b.re / b.im, d = b.im + b.re * r;
+    return cx((a.re * r + a.im) / d, (a.im * r - a.re) / d);
+}
+static double cx_abs(Cx a) { return hypot(a.re, a.im); }
+
+/* p(x) and p'(x), p of degree d with coefficients c[0..d] (c[k] of x^k). */
+static void poly_eval_cx(const double *c, int d, Cx x, Cx *value, Cx *derivative) {
+    Cx v = cx(c[d], 0.0), dv = cx(0.0, 0.0);
+    for (int k = d - 1; k >= 0; k--) {
+        dv = cx_mul(dv, x);
+        dv.re += v.re;
+        dv.im += v.im;
+        v = cx_mul(v, x);
+        v.re += c[k];
+    }
+    *value = v;
+    *derivative = dv;
+}
+
+static double poly_eval(const double *c, int d, double x) {
+    double v = d >= 0 ? c[d] : 0.0;
+    for (int k = d - 1; k >= 0; k--) v = v * x + c[k];
+    return v;
+}
+
+/* The d roots of c[0] + ... + c[d] x^d (c[d] != 0), Aberth's iteration, Newton-polished. */
+static void poly_roots(const double *c, int d, Cx *roots) {
+    double bound = 0.0;
+    for (int k = 0; k < d; k++) bound = fmax(bound, fabs(c[k] / c[d]));
+    const double radius = fmin(1.0 + bound, 1e15);
+    for (int k = 0; k < d; k++) {
+        const double angle = 6.283185307179586 * (k + 0.25) / d + 0.4;
+        roots[k] = cx(radius * cos(angle), radius * sin(angle));
+    }
+    for (int it = 0; it < ROOT_MAX_ITER; it++) {
+        double change = 0.0;
+        for (int k = 0; k < d; k++) {
+            Cx v, dv;
+            poly_eval_cx(c, d, roots[k], &v, &dv);
+            if (v.re == 0.0 && v.im == 0.0) continue;
+            const Cx ratio = cx_div(v, dv); /* p/p' */
+            Cx sum = cx(0.0, 0.0);
+            for (int j = 0; j < d; j++) {
+                if (j == k) continue;
+                const Cx inv = cx_div(cx(1.0, 0.0), cx_sub(roots[k], roots[j]));
+                sum = cx(sum.re + inv.re, sum.im + inv.im);
+            }
+            /* w = ratio / (1 - ratio * sum) */
+            const Cx den = cx_sub(cx(1.0, 0.0), cx_mul(ratio, sum));
+            const Cx step = cx_div(ratio, den);
+            if (!isfinite(step.re) || !isfinite(step.im)) continue;
+            roots[k] = cx_sub(roots[k], step);
+            change = fmax(change, cx_abs(step) / fmax(1.0, cx_abs(roots[k])));
+        }
+        if (change <= 1e-15) break;
+    }
+    for (int k = 0; k < d; k++) {
+        for (int it = 0; it < 3; it++) {
+            Cx v, dv;
+            poly_eval_cx(c, d, roots[k], &v, &dv);
+            if (dv.re == 0.0 && dv.im == 0.0) break;
+            const Cx step = cx_div(v, dv);
+            if (!isfinite(step.re) || !isfinite(step.im)) break;
+            roots[k] = cx_sub(roots[k], step);
+        }
+    }
+}
+
+int drift_estimate_has_harmonics(const DriftEstimate *p) {
+    for (int j = 0; j < 4; j++)
+        if (p->m1h[j] != 0.0 || p->m2h[j] != 0.0) return 1;
+    return 0;
+}
+
+void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]) {
+    m1[0] = p->m11;
+    m1[1] = p->m12;
+    m2[0] = p->m21;
+    m2[1] = p->m22;
+    for (int j = 0; j < 4; j++) {
+        m1[j + 2] = p->m1h[j];
+        m2[j + 2] = p->m2h[j];
+    }
+}
+
+/* ---- tau(w), sigma(w) ---------------------------------------------------------------- */
+
+/* delta = mu - mu0 at w. */
+static double delta_of_w(const HarmonicFirst *h, double w) { return -h->dir * exp(h->w0) * expm1(w - h->w0); }
+
+/* tau(w), dtau/dw and (if sigma) sigma-bar(w). */
+static void tau_of_w(const HarmonicFirst *h, double w, double *tau, double *dtau, double *sigma) {
+    const double delta = delta_of_w(h, w);
+    const double dmu_dw = -h->dir * exp(w);
+    double t = h->rate_tau * (w - h->w0), dt = h->rate_tau;
+    double s = h->rate_sigma * (w - h->w0);
+    for (int i = 0; i < h->n_roots; i++) {
+        const Cx dist = cx(h->dist_re[i], h->dist_im[i]);
+        const Cx x = cx_div(cx(delta, 0.0), dist);
+        double lr, li;
+        if (dist.im == 0.0) {
+            lr = log1p(x.re);
+            li = 0.0;
+        } else {
+            lr = 0.5 * log1p(x.re * (2.0 + x.re) + x.im * x.im);
+            li = atan2(x.im, 1.0 + x.re);
+        }
+        t += h->res_re[i] * lr - h->res_im[i] * li;
+        const Cx d_log = cx_div(cx(dmu_dw, 0.0), cx(dist.re + delta, dist.im)); /* d ln(mu - r)/dw */
+        dt += h->res_re[i] * d_log.re - h->res_im[i] * d_log.im;
+        if (sigma) s += h->sres_re[i] * lr - h->sres_im[i] * li;
+    }
+    *tau = t;
+    *dtau = dt;
+    if (sigma) {
+        double poly = 0.0;
+        for (int d = h->n_poly - 1; d >= 0; d--) poly = poly * delta + h->poly[d];
+        *sigma = h->sigma0 + s + poly * delta;
+    }
+}
+
+/* w with tau(w) = tau, w in [W_MIN, w0] (tau(w) decreasing there), 0 < tau < tau_cap. */
+static double solve_w(const HarmonicFirst *h, double tau) {
+    double lo = W_MIN, hi = h->w0;
+    double w = h->w0 + tau / h->rate_tau;
+    if (!(w > lo && w < hi)) w = 0.5 * (lo + hi);
+    for (int it = 0; it < NEWTON_MAX_ITER; it++) {
+        double t, dt;
+        tau_of_w(h, w, &t, &dt, NULL);
+        const double res = t - tau;
+        if (res == 0.0) break;
+        if (res > 0)
+            lo = w; /* tau(w) too large: the axis is further on, w larger */
+        else
+            hi = w;
+        double wn = 0.5 * (lo + hi);
+        if (dt != 0.0) {
+            const double ws = w - res / dt;
+            if (isfinite(ws) && ws > lo && ws < hi) wn = ws;
+        }
+        const double step = fabs(wn - w);
+        w = wn;
+        if (step <= TINY * fmax(1.0, fabs(w)) || hi - lo <= TINY * fmax(1.0, fabs(w))) break;
+    }
+    return w;
+}
+
+/* ---- init -------------------------------------------------------------------------- */
+
+static int is_multiple(double fprime, double scale) { return fabs(fprime) <= 1e-12 * scale; }
+
+void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
+    memset(h, 0, sizeof *h);
+    double m1[6], m2[6], b[N_COEF], g[N_COEF];
+    drift_estimate_harmonics(p, m1, m2);
+    const double s = sin(p->latitude);
+    ng_harm_averaged(m1, m2, s, b, g);
+    const double mu0 = cos(p->rho0), sin_rho0 = sin(p->rho0);
+    const double nu0 = fabs(sin_rho0);
+    const double half = 0.5 * p->rho0;
+    /* 1 - mu0, 1 + mu0 without cancellation */
+    const double one_m = 2.0 * sin(half) * sin(half), one_p = 2.0 * cos(half) * cos(half);
+    h->mu0 = mu0;
+    h->nu0 = nu0;
+    h->one_m0 = one_m;
+    h->one_p0 = one_p;
+    h->sigma0 = sin_rho0 < 0 ? p->sigma0 + 3.14159265358979323846 : p->sigma0;
+    const int on_pole = nu0 == 0.0 || fabs(mu0 / nu0) > sinh(Z_MAX);
+    /* b's degree, leading coefficients at the rounding level dropped */
+    double bmax = 0.0;
+    for (int k = 0; k < N_COEF; k++) bmax = fmax(bmax, fabs(b[k]));
+    int deg = N_COEF - 1;
+    while (deg >= 0 && !(fabs(b[deg]) > 1e-13 * bmax)) deg--;
+    int gdeg = N_COEF - 1;
+    while (gdeg >= 0 && g[gdeg] == 0.0) gdeg--;
+    const double b_plus = poly_eval(b, deg, 1.0), b_minus = poly_eval(b, deg, -1.0);
+    const double mu_start = on_pole ? (mu0 > 0 ? 1.0 : -1.0) : mu0;
+    const double b0 = poly_eval(b, deg, mu_start);
+    /* direction: an axis on a pole moves as from just off it */
+    double dir = b0 > 0 ? 1.0 : (b0 < 0 ? -1.0 : 0.0);
+    Cx roots[N_COEF];
+    if (deg >= 1) poly_roots(b, deg, roots);
+    /* the real roots of b in (-1, 1), and F'(r) = (1 - r^2) b'(r) at every root */
+    double bprime[N_COEF];
+    for (int k = 0; k < deg; k++) bprime[k] = (k + 1) * b[k + 1];
+    const double scale = bmax > 0.0 ? bmax : 1.0;
+    double target = dir > 0 ? 1.0 : -1.0, behind = 0.0;
+    int has_behind = 0;
+    int target_root = -1; /* index of mu* among the roots of b, -1 for a pole */
+    for (int k = 0; k < deg; k++) {
+        if (fabs(roots[k].im) > 1e-10 * fmax(1.0, fabs(roots[k].re))) continue;
+        const double r = roots[k].re;
+        if (!(r > -1.0 && r < 1.0)) continue;
+        if (dir != 0.0 && (r - mu_start) * dir > 0 && (r - target) * dir < 0) {
+            target = r;
+            target_root = k;
+        }
+        if (dir != 0.0 && (r - mu_start) * dir < 0 && (!has_behind || (r - behind) * dir > 0)) {
+            behind = r;
+            has_behind = 1;
+        }
+    }
+    h->moving = !on_pole && dir != 0.0;
+    /* regime and mu* */
+    if (b_plus == 0.0 || b_minus == 0.0) {
+        h->regime = 0;
+        h->mu_star = dir != 0.0 ? target : mu_start;
+    } else if (dir == 0.0) { /* the axis starts on an equilibrium */
+        const double fp = (1.0 - mu0 * mu0) * poly_eval(bprime, deg - 1, mu0);
+        h->regime = is_multiple(fp, scale) ? 5 : (fp < 0 ? 3 : 4);
+        h->mu_star = mu_start;
+    } else if (target_root < 0) {
+        h->regime = !has_behind ? (target > 0 ? 1 : 2) : 4;
+        h->mu_star = !has_behind ? (on_pole ? mu_start : target) : behind;
+    } else {
+        const double fp = (1.0 - target * target) * poly_eval(bprime, deg - 1, target);
+        h->regime = is_multiple(fp, scale) ? 5 : 3;
+        h->mu_star = target;
+    }
+    if (!h->moving) {
+        h->g_rate = poly_eval(g, gdeg, mu_start);
+        return;
+    }
+    if (h->regime == 5 && target_root >= 0) { /* a multiple root: no partial fractions */
+        h->moving = 0;
+        h->g_rate = poly_eval(g, gdeg, mu0);
+        return;
+    }
+    h->target = target;
+    h->dir = dir;
+    h->w0 = log(target == 1.0 ? one_m : (target == -1.0 ? one_p : fabs(target - mu0)));
+    /* residues: F'(1) = -2 b(1), F'(-1) = 2 b(-1), F'(r) = (1 - r^2) b'(r) */
+    double fp_target;
+    if (target_root < 0)
+        fp_target = target > 0 ? -2.0 * b_plus : 2.0 * b_minus;
+    else
+        fp_target = (1.0 - target * target) * poly_eval(bprime, deg - 1, target);
+    h->rate_tau = 1.0 / fp_target;
+    h->rate_sigma = poly_eval(g, gdeg, target) / fp_target;
+    h->g_rate = poly_eval(g, gdeg, target);
+    int n = 0;
+    for (int pole = -1; pole <= 1; pole += 2) {
+        if (target_root < 0 && pole == target) continue;
+        const double fp = pole > 0 ? -2.0 * b_plus : 2.0 * b_minus;
+        h->dist_re[n] = pole > 0 ? -one_m : one_p; /* mu0 - pole */
+        h->dist_im[n] = 0.0;
+        h->res_re[n] = 1.0 / fp;
+        h->res_im[n] = 0.0;
+        h->sres_re[n] = poly_eval(g, gdeg, (double)pole) / fp;
+        h->sres_im[n] = 0.0;
+        n++;
+    }
+    for (int k = 0; k < deg; k++) {
+        if (k == target_root) continue;
+        const int real = fabs(roots[k].im) <= 1e-10 * fmax(1.0, fabs(roots[k].re));
+        const Cx r = real ? cx(roots[k].re, 0.0) : roots[k];
+        Cx bv, bd;
+        poly_eval_cx(b, deg, r, &bv, &bd);
+        const Cx fp = cx_mul(cx_sub(cx(1.0, 0.0), cx_mul(r, r)), bd);
+        const Cx res = cx_div(cx(1.0, 0.0), fp);
+        Cx gv, gd;
+        if (gdeg >= 0)
+            poly_eval_cx(g, gdeg, r, &gv, &gd);
+        else
+            gv = cx(0.0, 0.0);
+        const Cx sres = cx_mul(gv, res);
+        h->dist_re[n] = mu0 - r.re;
+        h->dist_im[n] = -r.im;
+        h->res_re[n] = res.re;
+        h->res_im[n] = res.im;
+        h->sres_re[n] = sres.re;
+        h->sres_im[n] = sres.im;
+        n++;
+    }
+    h->n_roots = n;
+    /* polynomial part P of G/F, F = (1 - mu^2) b = sum f[k] mu^k, and int_mu0^mu P */
+    double f[N_COEF + 2] = {0};
+    for (int k = 0; k <= deg; k++) {
+        f[k] += b[k];
+        f[k + 2] -= b[k];
+    }
+    const int fdeg = deg + 2;
+    double rem[N_COEF], quot[N_COEF] = {0};
+    for (int k = 0; k < N_COEF; k++) rem[k] = g[k];
+    for (int k = gdeg - fdeg; k >= 0; k--) {
+        quot[k] = rem[k + fdeg] / f[fdeg];
+        for (int j = 0; j <= fdeg; j++) rem[k + j] -= quot[k] * f[j];
+    }
+    const int qdeg = gdeg - fdeg;
+    h->n_poly = qdeg >= 0 ? qdeg + 1 : 0;
+    /* int_mu0^{mu0 + delta} P = sum_d poly[d] delta^(d+1), poly[d] = P^(d)(mu0)/(d+1)! */
+    for (int d = 0; d < h->n_poly; d++) {
+        double taylor = 0.0; /* P^(d)(mu0)/d!, qdeg <= 3 */
+        for (int k = d; k <= qdeg; k++) {
+            double binom = 1.0;
+            for (int i = 0; i < d; i++) binom = binom * (k - i) / (i + 1);
+            taylor += quot[k] * binom * pow(mu0, k - d);
+        }
+        h->poly[d] = taylor / (d + 1);
+    }
+    h->w_min = W_MIN;
+    double dt;
+    tau_of_w(h, W_MIN, &h->tau_cap, &dt, &h->sigma_cap);
+}
+
+void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double *nu, double *sigma) {
+    if (!(tau > 0.0) || !h->moving) {
+        *mu = h->mu0;
+        *nu = h->nu0;
+        *sigma = h->sigma0 + h->g_rate * tau;
+        return;
+    }
+    double w, t = tau, s_extra = 0.0;
+    if (tau >= h->tau_cap) {
+        w = W_MIN;
+        s_extra = h->g_rate * (tau - h->tau_cap);
+    } else {
+        w = solve_w(h, tau);
+    }
+    double dt, sg;
+    tau_of_w(h, w, &t, &dt, &sg);
+    const double delta = delta_of_w(h, w), ew = exp(w);
+    const double target = h->target;
+    /* 1 - mu, 1 + mu */
+    const double one_m = target == 1.0 ? ew : h->one_m0 - delta;
+    const double one_p = target == -1.0 ? ew : h->one_p0 + delta;
+    *mu = target - h->dir * ew;
+    *nu = sqrt(fmax(0.0, one_m * one_p));
+    *sigma = (tau >= h->tau_cap ? h->sigma_cap : sg) + s_extra;
+}

@@ -1,0 +1,41 @@
+/*
+ * Plain-array entry points to the compensator's methods with the higher harmonics for
+ * tests/test_harmonics.py (ctypes needs no struct layouts this way).
+ *
+ * A point is 16 doubles: m11 ... m16, m21 ... m26, latitude, rho0, sigma0, tau.
+ * A result is HS_WIDTH doubles:
+ *   0-2   mu-bar, nu-bar, sigma-bar            (first_approximation_eval)
+ *   3     first_approximation_regime
+ *   4     first_approximation_mu_star
+ *   5-7   k of method 1                         (first_approximation_axis)
+ *   8-10  k of method 2                         (improved_first_approximation_axis)
+ */
+#include "compensation.h"
+
+#define HS_WIDTH 11
+
+int hs_width(void);
+void hs_batch(int n, const double *points, double *out);
+
+int hs_width(void) { return HS_WIDTH; }
+
+void hs_batch(int n, const double *points, double *out) {
+    for (int i = 0; i < n; i++) {
+        const double *pt = points + 16 * i;
+        double *r = out + HS_WIDTH * i;
+        DriftEstimate p = {pt[0], pt[1], pt[6], pt[7], pt[12], pt[13], pt[14], {0}, {0}};
+        for (int j = 0; j < 4; j++) {
+            p.m1h[j] = pt[2 + j];
+            p.m2h[j] = pt[8 + j];
+        }
+        const double tau = pt[15];
+        FirstApproximation fa;
+        double sigma;
+        first_approximation_init(&fa, &p);
+        first_approximation_eval(&fa, tau, &r[0], &r[1], &r[2]);
+        r[3] = first_approximation_regime(&fa);
+        r[4] = first_approximation_mu_star(&fa);
+        first_approximation_axis(&fa, tau, &r[5], &sigma);
+        improved_first_approximation_axis(&fa, tau, &r[8], &sigma);
+    }
+}

@@ -1,0 +1,201 @@
+"""Sympy derivation of the first approximation with the higher harmonics of harmonics.md.
+
+Run ``python tools/derive_harmonics.py`` to print the results; import it for the
+expressions (``tests/test_harmonics.py`` does) or the C99 code (:func:`emit_c_first`,
+written to ``fmu_src/core/harmonic_terms.[ch]`` by ``tools/gen_harmonic_terms_c.py``).
+
+The torque (harmonics.md) is dk/dtau = A(c)(up x k) + B(c)(up - c k), c = k.up,
+A = sum_j alpha_j U_{j-1}(c), B = sum_j beta_j U_{j-1}(c), alpha_j = (-1)^(j+1) m_1j,
+beta_j = (-1)^(j+1) m_2j. With k = (nu cos sigma, nu sin sigma, mu), theta = tau - sigma,
+c = mu s + nu C cos theta (s, C = sin, cos of the latitude) and on the unit sphere::
+
+    mu'    = -A(c) C nu sin(theta) + B(c)(s - c mu)
+    sigma' = (A(c)(s - c mu) + B(c) C nu sin(theta)) / nu^2
+
+The theta-average at frozen (mu, sigma): the sin(theta) terms are odd in theta and drop
+out (the conservative part moves sigma only, the non-conservative part mu only), so with
+P_j(mu) = <U_{j-1}(c)(s - c mu)> = (1 - mu^2) Q_j(mu)::
+
+    mu-bar'    = F(mu) = (1 - mu^2) b(mu),  b = sum_j beta_j Q_j   (degree <= N - 1)
+    sigma-bar' = G(mu) = sum_j alpha_j Q_j                          (degree <= N - 1)
+
+For N = 2: Q_1 = s, Q_2 = (3 s^2 - 1) mu, i.e. (3.1).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+
+import sympy as sp
+
+MU = sp.Symbol("mu", real=True)
+NU = sp.Symbol("nu", positive=True)
+S, C = sp.symbols("s c", real=True)  # sin, cos of the latitude
+E = sp.Symbol("E")  # exp(i theta)
+N_HARMONICS = 6
+M1 = sp.symbols("m11:17", real=True)  # m11 ... m16
+M2 = sp.symbols("m21:27", real=True)  # m21 ... m26
+
+COS_THETA = (E + 1 / E) / 2
+SIN_THETA = (E - 1 / E) / (2 * sp.I)
+
+
+def _reduce(expr: sp.Expr) -> sp.Expr:
+    """Expand with nu^2 -> 1 - mu^2 and c^2 -> 1 - s^2."""
+    out = []
+    for term in sp.Add.make_args(sp.expand(expr)):
+        pw = term.as_powers_dict()
+        p, q = int(pw.get(NU, 0)), int(pw.get(C, 0))
+        t = term
+        if p >= 2:
+            t = t / NU ** (2 * (p // 2)) * (1 - MU**2) ** (p // 2)
+        if q >= 2:
+            t = t / C ** (2 * (q // 2)) * (1 - S**2) ** (q // 2)
+        out.append(t)
+    return sp.expand(sp.Add(*out))
+
+
+def _mean(expr: sp.Expr) -> sp.Expr:
+    """theta-average of a Laurent polynomial in E: its E^0 part."""
+    expr = sp.expand(expr)
+    return sp.Add(*(t for t in sp.Add.make_args(expr) if not t.has(E)))
+
+
+def cos_gamma() -> sp.Expr:
+    """c = k.up = mu s + nu C cos(theta)."""
+    return MU * S + NU * C * COS_THETA
+
+
+def alternating(m: tuple[sp.Symbol, ...]) -> list[sp.Expr]:
+    """(-1)^(j+1) m_ij, j = 1 ... N (the convention of harmonics.md)."""
+    return [(-1) ** j * m[j] for j in range(len(m))]
+
+
+def factor_a(c: sp.Expr, m1: tuple[sp.Symbol, ...] = M1) -> sp.Expr:
+    """A(c) = sum_j (-1)^(j+1) m_1j U_{j-1}(c)."""
+    return sum((a * sp.chebyshevu(j, c) for j, a in enumerate(alternating(m1))), sp.Integer(0))
+
+
+def factor_b(c: sp.Expr, m2: tuple[sp.Symbol, ...] = M2) -> sp.Expr:
+    """B(c) = sum_j (-1)^(j+1) m_2j U_{j-1}(c)."""
+    return sum((b * sp.chebyshevu(j, c) for j, b in enumerate(alternating(m2))), sp.Integer(0))
+
+
+def rates(n: int = N_HARMONICS) -> tuple[sp.Expr, sp.Expr]:
+    """(mu', nu^2 sigma') of the unit-sphere torque with n harmonics, in E."""
+    c = cos_gamma()
+    a, b = factor_a(c, M1[:n]), factor_b(c, M2[:n])
+    dmu = -a * C * NU * SIN_THETA + b * (S - c * MU)
+    nu2_dsigma = a * (S - c * MU) + b * C * NU * SIN_THETA
+    return dmu, nu2_dsigma
+
+
+@functools.cache
+def q_polynomials() -> tuple[sp.Expr, ...]:
+    """Q_j(mu; s), j = 1 ... N: P_j = <U_{j-1}(c)(s - c mu)> = (1 - mu^2) Q_j."""
+    c = cos_gamma()
+    out = []
+    for j in range(1, N_HARMONICS + 1):
+        p = _reduce(_mean(sp.chebyshevu(j - 1, c) * (S - c * MU)))
+        if p.has(NU) or p.has(C):
+            raise ValueError(f"P_{j} is not a polynomial in mu, s")
+        q, r = sp.div(sp.Poly(p, MU), sp.Poly(1 - MU**2, MU))
+        if not r.is_zero:
+            raise ValueError(f"P_{j} has no factor 1 - mu^2")
+        out.append(sp.expand(q.as_expr()))
+    return tuple(out)
+
+
+@functools.cache
+def averaged(n: int = N_HARMONICS) -> tuple[sp.Expr, sp.Expr]:
+    """(F, G): mu-bar' = F(mu), sigma-bar' = G(mu) with n harmonics."""
+    q = q_polynomials()
+    b = sum((beta * q[j] for j, beta in enumerate(alternating(M2[:n]))), sp.Integer(0))
+    g = sum((alpha * q[j] for j, alpha in enumerate(alternating(M1[:n]))), sp.Integer(0))
+    return sp.expand((1 - MU**2) * b), sp.expand(g)
+
+
+@functools.cache
+def averaged_by_definition(n: int = N_HARMONICS) -> tuple[sp.Expr, sp.Expr]:
+    """(F, G) straight from the theta-average of the rates (no Q_j): the check of
+    :func:`averaged`."""
+    dmu, nu2_dsigma = rates(n)
+    f = _reduce(_mean(dmu))
+    g_nu2 = _reduce(_mean(nu2_dsigma))
+    q, r = sp.div(sp.Poly(g_nu2, MU), sp.Poly(1 - MU**2, MU))
+    if not r.is_zero:
+        raise ValueError("nu^2 sigma-bar' has no factor 1 - mu^2")
+    return f, sp.expand(q.as_expr())
+
+
+def emit_c_first(prefix: str = "ng_harm_") -> str:
+    """C99 source of ``void <prefix>averaged(const double m1[6], const double m2[6],
+    double s, double b[6], double g[6])``: the coefficients of mu^0 ... mu^5 of b(mu) and
+    G(mu) (per unit tau; F = (1 - mu^2) b) for the coefficients m1 = m11..m16,
+    m2 = m21..m26 and s = sin(latitude)."""
+    _f, g = averaged()
+    b = sp.expand(sp.cancel(_f / (1 - MU**2)))
+    names = {**{M1[j]: sp.Symbol(f"m1[{j}]") for j in range(N_HARMONICS)},
+             **{M2[j]: sp.Symbol(f"m2[{j}]") for j in range(N_HARMONICS)}, S: sp.Symbol("s")}
+    exprs = []
+    outs = []
+    for label, poly in (("b", b), ("g", g)):
+        coeffs = sp.Poly(poly, MU).all_coeffs()[::-1]
+        coeffs += [sp.Integer(0)] * (N_HARMONICS - len(coeffs))
+        for d, cf in enumerate(coeffs):
+            exprs.append(sp.expand(cf).subs(names, simultaneous=True))
+            outs.append(f"{label}[{d}]")
+    from sympy.codegen.rewriting import create_expand_pow_optimization, optimize
+
+    expand_pow = create_expand_pow_optimization(8)
+    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"))
+    lines = [
+        "/* Generated by tools/derive_harmonics.py (emit_c_first); do not edit.",
+        " * First approximation with the harmonics of harmonics.md: mu-bar' = (1 - mu^2) b(mu),",
+        " * sigma-bar' = G(mu); b[d], g[d] are the coefficients of mu^d (per unit tau).",
+        " * m1 = {m11 ... m16}, m2 = {m21 ... m26} (dimensionless), s = sin(latitude). */",
+        '#include "harmonic_terms.h"',
+        "",
+        f"void {prefix}averaged(const double m1[6], const double m2[6], double s, "
+        "double b[6], double g[6])",
+        "{",
+    ]
+    for sym, val in repl:
+        lines.append(f"    const double {sym} = "
+                     f"{sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
+    for name, val in zip(outs, reduced, strict=True):
+        lines.append(f"    {name} = {sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
+    lines += ["}", ""]
+    return "\n".join(lines)
+
+
+def emit_h_first(prefix: str = "ng_harm_") -> str:
+    """The header of :func:`emit_c_first`."""
+    return "\n".join([
+        "/* Generated by tools/derive_harmonics.py (emit_h_first); do not edit. */",
+        "#ifndef NGFMU_HARMONIC_TERMS_H",
+        "#define NGFMU_HARMONIC_TERMS_H",
+        "",
+        "/* mu-bar' = (1 - mu^2) sum_d b[d] mu^d, sigma-bar' = sum_d g[d] mu^d (d = 0 ... 5)",
+        " * of the first approximation with six harmonics; m1 = m11..m16, m2 = m21..m26,",
+        " * s = sin(latitude). */",
+        f"void {prefix}averaged(const double m1[6], const double m2[6], double s, "
+        "double b[6], double g[6]);",
+        "",
+        "#endif /* NGFMU_HARMONIC_TERMS_H */",
+        "",
+    ])
+
+
+def main() -> int:
+    for j, q in enumerate(q_polynomials(), start=1):
+        print(f"Q_{j} =", sp.factor(q))
+    f, g = averaged(2)
+    print("F (N = 2) =", sp.factor(f))
+    print("G (N = 2) =", sp.collect(g, MU))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
