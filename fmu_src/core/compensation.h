@@ -26,7 +26,7 @@ void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]
  * harmonic_terms.c), closed form by partial fractions over the roots of F, inverted by a
  * safeguarded Newton in w = ln|mu* - mu-bar| (mu* the equilibrium mu-bar tends to). */
 
-#define HF_MAX_ROOTS 6 /* the roots of b (degree <= 5) and the pole that is not mu* */
+#define HF_MAX_ROOTS 7 /* the poles +-1 and the up to five roots of b */
 
 typedef struct {
     int regime;       /* see harmonic_first_init */
@@ -34,18 +34,22 @@ typedef struct {
     int moving;       /* 0: mu-bar stays at mu0 (an equilibrium, or b = 0) */
     double mu0, nu0, sigma0;
     double one_m0, one_p0; /* 1 - mu0, 1 + mu0 (from rho0, without cancellation) */
-    double g_rate;    /* sigma-bar' while mu-bar stays: G(mu0) or G(mu*) after the cap */
-    double target;    /* mu*, the equilibrium mu-bar tends to (a root of F) */
-    double dir;       /* sign(mu* - mu0) */
-    double w0;        /* ln|mu* - mu0| */
-    double rate_tau, rate_sigma; /* residues of 1/F and G/F at mu* */
-    int n_roots;      /* the other roots r_i of F (complex ones with both conjugates) */
+    double g_rate;    /* sigma-bar' while mu-bar stays: G(mu0), or G(mu*) after tau_cap */
+    double dir;       /* sign of mu-bar' */
+    int n_roots;      /* the roots r_i of F, complex ones with both conjugates */
     double dist_re[HF_MAX_ROOTS], dist_im[HF_MAX_ROOTS]; /* mu0 - r_i */
     double res_re[HF_MAX_ROOTS], res_im[HF_MAX_ROOTS];   /* residue of 1/F at r_i */
     double sres_re[HF_MAX_ROOTS], sres_im[HF_MAX_ROOTS]; /* residue of G/F at r_i */
+    double anchor_root[2]; /* phase 0: the equilibrium behind mu0; phase 1: mu* */
+    int anchor[2];         /* their indices among the roots (-1: phase 0 not used) */
+    double anchor_sign[2]; /* mu = anchor_root + anchor_sign e^v */
+    double v0[2];          /* ln|mu0 - anchor_root| */
+    double v_end[2];       /* phase 0 ends, phase 1 starts at v_end (the midpoint) */
+    double tau_mid;        /* phase 0 for tau < tau_mid */
+    double phase1_offset;  /* tau = tau_of_v(phase 1) + phase1_offset */
     int n_poly;       /* sigma-bar: + sum_d poly[d] (mu - mu0)^(d+1), the polynomial part */
     double poly[6];
-    double w_min, tau_cap, sigma_cap; /* beyond tau_cap mu-bar is at mu* to machine precision */
+    double tau_cap, sigma_cap; /* beyond tau_cap mu-bar is at mu* to machine precision */
 } HarmonicFirst;
 
 /* Regime (harmonics.md; for two harmonics the codes of first_approximation_regime):

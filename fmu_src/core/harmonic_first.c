@@ -11,11 +11,13 @@
  * monotonically from mu0 to mu*, the nearest real root of F in the direction of
  * F(mu0): the other roots are never crossed, and ln((mu - r)/(mu0 - r)) = log1p(delta /
  * (mu0 - r)), delta = mu - mu0, is on the principal branch (complex r: the argument of the
- * ratio stays in (-pi, pi)). The term of mu* itself is R* (w - w0) with w = ln|mu* - mu|,
- * the unknown: tau(w) = R* (w - w0) + (bounded), nearly linear in w, solved by a safeguarded
- * Newton from w0 + tau/R* (a handful of iterations). w is kept >= W_MIN (|mu* - mu| about
- * 1e-261; at a pole nu ~ 1e-130 as in first_approximation.c): from that tau_cap on, mu-bar
- * stays and sigma-bar grows at G(mu*).
+ * ratio stays in (-pi, pi)). The term of the root r next to mu-bar is R (v - v0) with
+ * v = ln|mu - r| the unknown: tau(v) = R (v - v0) + (bounded), nearly linear in v, solved by
+ * a safeguarded Newton from v0 + tau/R (a handful of iterations). Two phases keep mu - r in
+ * relative precision: r the root behind the axis (where it leaves a repelling pole or root
+ * from ~1e-16 away, say) until half-way to mu*, then r = mu*. v is kept >= W_MIN
+ * (|mu* - mu| about 1e-261; at a pole nu ~ 1e-130 as in first_approximation.c): from that
+ * tau_cap on, mu-bar stays and sigma-bar grows at G(mu*).
  *
  * Accuracy. mu0 - r for the poles from 2 sin^2(rho0/2) and 2 cos^2(rho0/2) (no
  * cancellation near a pole); 1 -+ mu from e^w where mu* is that pole, else from 1 -+ mu0
@@ -140,18 +142,22 @@ void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]
     }
 }
 
-/* ---- tau(w), sigma(w) ---------------------------------------------------------------- */
+/* ---- tau(v), sigma(v) in a phase -------------------------------------------------- */
 
-/* delta = mu - mu0 at w. */
-static double delta_of_w(const HarmonicFirst *h, double w) { return -h->dir * exp(h->w0) * expm1(w - h->w0); }
+/* delta = mu - mu0 at v in phase k. */
+static double delta_of_v(const HarmonicFirst *h, int k, double v) {
+    return h->anchor_sign[k] * exp(h->v0[k]) * expm1(v - h->v0[k]);
+}
 
-/* tau(w), dtau/dw and (if sigma) sigma-bar(w). */
-static void tau_of_w(const HarmonicFirst *h, double w, double *tau, double *dtau, double *sigma) {
-    const double delta = delta_of_w(h, w);
-    const double dmu_dw = -h->dir * exp(w);
-    double t = h->rate_tau * (w - h->w0), dt = h->rate_tau;
-    double s = h->rate_sigma * (w - h->w0);
+/* tau(v), dtau/dv and (if sigma) sigma-bar(v) in phase k. */
+static void tau_of_v(const HarmonicFirst *h, int k, double v, double *tau, double *dtau, double *sigma) {
+    const int a = h->anchor[k];
+    const double delta = delta_of_v(h, k, v);
+    const double dmu_dv = h->anchor_sign[k] * exp(v);
+    double t = h->res_re[a] * (v - h->v0[k]), dt = h->res_re[a];
+    double s = h->sres_re[a] * (v - h->v0[k]);
     for (int i = 0; i < h->n_roots; i++) {
+        if (i == a) continue;
         const Cx dist = cx(h->dist_re[i], h->dist_im[i]);
         const Cx x = cx_div(cx(delta, 0.0), dist);
         double lr, li;
@@ -163,7 +169,7 @@ static void tau_of_w(const HarmonicFirst *h, double w, double *tau, double *dtau
             li = atan2(x.im, 1.0 + x.re);
         }
         t += h->res_re[i] * lr - h->res_im[i] * li;
-        const Cx d_log = cx_div(cx(dmu_dw, 0.0), cx(dist.re + delta, dist.im)); /* d ln(mu - r)/dw */
+        const Cx d_log = cx_div(cx(dmu_dv, 0.0), cx(dist.re + delta, dist.im)); /* d ln(mu - r)/dv */
         dt += h->res_re[i] * d_log.re - h->res_im[i] * d_log.im;
         if (sigma) s += h->sres_re[i] * lr - h->sres_im[i] * li;
     }
@@ -176,30 +182,32 @@ static void tau_of_w(const HarmonicFirst *h, double w, double *tau, double *dtau
     }
 }
 
-/* w with tau(w) = tau, w in [W_MIN, w0] (tau(w) decreasing there), 0 < tau < tau_cap. */
-static double solve_w(const HarmonicFirst *h, double tau) {
-    double lo = W_MIN, hi = h->w0;
-    double w = h->w0 + tau / h->rate_tau;
-    if (!(w > lo && w < hi)) w = 0.5 * (lo + hi);
+/* v in [lo, hi] with tau(v) = tau in phase k (tau(v) monotone there), from guess. */
+static double solve_v(const HarmonicFirst *h, int k, double tau, double lo, double hi, double guess) {
+    double t_lo, t_hi, dt;
+    tau_of_v(h, k, lo, &t_lo, &dt, NULL);
+    tau_of_v(h, k, hi, &t_hi, &dt, NULL);
+    const int increasing = t_hi >= t_lo;
+    double v = guess > lo && guess < hi ? guess : 0.5 * (lo + hi);
     for (int it = 0; it < NEWTON_MAX_ITER; it++) {
-        double t, dt;
-        tau_of_w(h, w, &t, &dt, NULL);
+        double t;
+        tau_of_v(h, k, v, &t, &dt, NULL);
         const double res = t - tau;
         if (res == 0.0) break;
-        if (res > 0)
-            lo = w; /* tau(w) too large: the axis is further on, w larger */
+        if ((res > 0) == increasing)
+            hi = v;
         else
-            hi = w;
-        double wn = 0.5 * (lo + hi);
+            lo = v;
+        double vn = 0.5 * (lo + hi);
         if (dt != 0.0) {
-            const double ws = w - res / dt;
-            if (isfinite(ws) && ws > lo && ws < hi) wn = ws;
+            const double vs = v - res / dt;
+            if (isfinite(vs) && vs > lo && vs < hi) vn = vs;
         }
-        const double step = fabs(wn - w);
-        w = wn;
-        if (step <= TINY * fmax(1.0, fabs(w)) || hi - lo <= TINY * fmax(1.0, fabs(w))) break;
+        const double step = fabs(vn - v);
+        v = vn;
+        if (step <= TINY * fmax(1.0, fabs(v)) || hi - lo <= TINY * fmax(1.0, fabs(v))) break;
     }
-    return w;
+    return v;
 }
 
 /* ---- init -------------------------------------------------------------------------- */
@@ -234,27 +242,26 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     const double mu_start = on_pole ? (mu0 > 0 ? 1.0 : -1.0) : mu0;
     const double b0 = poly_eval(b, deg, mu_start);
     /* direction: an axis on a pole moves as from just off it */
-    double dir = b0 > 0 ? 1.0 : (b0 < 0 ? -1.0 : 0.0);
+    const double dir = b0 > 0 ? 1.0 : (b0 < 0 ? -1.0 : 0.0);
     Cx roots[N_COEF];
     if (deg >= 1) poly_roots(b, deg, roots);
-    /* the real roots of b in (-1, 1), and F'(r) = (1 - r^2) b'(r) at every root */
     double bprime[N_COEF];
     for (int k = 0; k < deg; k++) bprime[k] = (k + 1) * b[k + 1];
     const double scale = bmax > 0.0 ? bmax : 1.0;
-    double target = dir > 0 ? 1.0 : -1.0, behind = 0.0;
-    int has_behind = 0;
-    int target_root = -1; /* index of mu* among the roots of b, -1 for a pole */
+    /* mu* ahead (nearest real root of F in the direction of motion) and the root behind */
+    double target = dir > 0 ? 1.0 : -1.0, behind = dir > 0 ? -1.0 : 1.0;
+    int target_root = -1, behind_root = -1; /* indices among the roots of b; -1: a pole */
     for (int k = 0; k < deg; k++) {
         if (fabs(roots[k].im) > 1e-10 * fmax(1.0, fabs(roots[k].re))) continue;
         const double r = roots[k].re;
-        if (!(r > -1.0 && r < 1.0)) continue;
-        if (dir != 0.0 && (r - mu_start) * dir > 0 && (r - target) * dir < 0) {
+        if (!(r > -1.0 && r < 1.0) || dir == 0.0) continue;
+        if ((r - mu_start) * dir > 0 && (r - target) * dir < 0) {
             target = r;
             target_root = k;
         }
-        if (dir != 0.0 && (r - mu_start) * dir < 0 && (!has_behind || (r - behind) * dir > 0)) {
+        if ((r - mu_start) * dir < 0 && (r - behind) * dir > 0) {
             behind = r;
-            has_behind = 1;
+            behind_root = k;
         }
     }
     h->moving = !on_pole && dir != 0.0;
@@ -267,37 +274,25 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
         h->regime = is_multiple(fp, scale) ? 5 : (fp < 0 ? 3 : 4);
         h->mu_star = mu_start;
     } else if (target_root < 0) {
-        h->regime = !has_behind ? (target > 0 ? 1 : 2) : 4;
-        h->mu_star = !has_behind ? (on_pole ? mu_start : target) : behind;
+        h->regime = behind_root < 0 ? (target > 0 ? 1 : 2) : 4;
+        h->mu_star = behind_root < 0 ? (on_pole ? mu_start : target) : behind;
     } else {
         const double fp = (1.0 - target * target) * poly_eval(bprime, deg - 1, target);
         h->regime = is_multiple(fp, scale) ? 5 : 3;
         h->mu_star = target;
     }
+    if (h->moving && h->regime == 5) h->moving = 0; /* a multiple root: no partial fractions */
     if (!h->moving) {
         h->g_rate = poly_eval(g, gdeg, mu_start);
         return;
     }
-    if (h->regime == 5 && target_root >= 0) { /* a multiple root: no partial fractions */
-        h->moving = 0;
-        h->g_rate = poly_eval(g, gdeg, mu0);
-        return;
-    }
-    h->target = target;
     h->dir = dir;
-    h->w0 = log(target == 1.0 ? one_m : (target == -1.0 ? one_p : fabs(target - mu0)));
-    /* residues: F'(1) = -2 b(1), F'(-1) = 2 b(-1), F'(r) = (1 - r^2) b'(r) */
-    double fp_target;
-    if (target_root < 0)
-        fp_target = target > 0 ? -2.0 * b_plus : 2.0 * b_minus;
-    else
-        fp_target = (1.0 - target * target) * poly_eval(bprime, deg - 1, target);
-    h->rate_tau = 1.0 / fp_target;
-    h->rate_sigma = poly_eval(g, gdeg, target) / fp_target;
     h->g_rate = poly_eval(g, gdeg, target);
+    /* every root of F: residues 1/F'(r) and G(r)/F'(r), F'(+-1) = -+2 b(+-1),
+     * F'(r) = (1 - r^2) b'(r) at the roots of b */
     int n = 0;
+    h->anchor[0] = h->anchor[1] = -1;
     for (int pole = -1; pole <= 1; pole += 2) {
-        if (target_root < 0 && pole == target) continue;
         const double fp = pole > 0 ? -2.0 * b_plus : 2.0 * b_minus;
         h->dist_re[n] = pole > 0 ? -one_m : one_p; /* mu0 - pole */
         h->dist_im[n] = 0.0;
@@ -305,21 +300,19 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
         h->res_im[n] = 0.0;
         h->sres_re[n] = poly_eval(g, gdeg, (double)pole) / fp;
         h->sres_im[n] = 0.0;
+        if (target_root < 0 && pole == target) h->anchor[1] = n;
+        if (behind_root < 0 && pole == behind && !is_multiple(fp, scale)) h->anchor[0] = n;
         n++;
     }
     for (int k = 0; k < deg; k++) {
-        if (k == target_root) continue;
         const int real = fabs(roots[k].im) <= 1e-10 * fmax(1.0, fabs(roots[k].re));
         const Cx r = real ? cx(roots[k].re, 0.0) : roots[k];
         Cx bv, bd;
         poly_eval_cx(b, deg, r, &bv, &bd);
         const Cx fp = cx_mul(cx_sub(cx(1.0, 0.0), cx_mul(r, r)), bd);
         const Cx res = cx_div(cx(1.0, 0.0), fp);
-        Cx gv, gd;
-        if (gdeg >= 0)
-            poly_eval_cx(g, gdeg, r, &gv, &gd);
-        else
-            gv = cx(0.0, 0.0);
+        Cx gv = cx(0.0, 0.0), gd;
+        if (gdeg >= 0) poly_eval_cx(g, gdeg, r, &gv, &gd);
         const Cx sres = cx_mul(gv, res);
         h->dist_re[n] = mu0 - r.re;
         h->dist_im[n] = -r.im;
@@ -327,6 +320,8 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
         h->res_im[n] = res.im;
         h->sres_re[n] = sres.re;
         h->sres_im[n] = sres.im;
+        if (k == target_root) h->anchor[1] = n;
+        if (k == behind_root && !is_multiple(fp.re, scale)) h->anchor[0] = n;
         n++;
     }
     h->n_roots = n;
@@ -355,33 +350,65 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
         }
         h->poly[d] = taylor / (d + 1);
     }
-    h->w_min = W_MIN;
+    /* the two phases: mu = anchor + sign e^v, from the root behind to the midpoint, then
+     * from the midpoint to mu*; distances to the poles from 1 -+ mu0 */
+    const double d_target = target == 1.0 ? one_m : (target == -1.0 ? one_p : fabs(target - mu0));
+    const double d_behind = behind == 1.0 ? one_m : (behind == -1.0 ? one_p : fabs(mu0 - behind));
+    const double half_way = 0.5 * (d_target + d_behind);
+    h->anchor_root[0] = behind;
+    h->anchor_root[1] = target;
+    h->anchor_sign[0] = dir;
+    h->anchor_sign[1] = -dir;
+    h->v0[0] = log(d_behind);
+    h->v0[1] = log(d_target);
     double dt;
-    tau_of_w(h, W_MIN, &h->tau_cap, &dt, &h->sigma_cap);
+    if (h->anchor[0] >= 0 && d_behind < half_way) {
+        h->v_end[0] = log(half_way);
+        h->v_end[1] = log(half_way);
+        tau_of_v(h, 0, h->v_end[0], &h->tau_mid, &dt, NULL);
+    } else {
+        h->anchor[0] = -1;
+        h->v_end[1] = h->v0[1];
+        h->tau_mid = 0.0;
+    }
+    /* tau at the start of phase 1 from phase 1's own sums: tau_mid + (its offset) */
+    double t_start;
+    tau_of_v(h, 1, h->v_end[1], &t_start, &dt, NULL);
+    h->phase1_offset = h->tau_mid - t_start;
+    tau_of_v(h, 1, W_MIN, &h->tau_cap, &dt, &h->sigma_cap);
+    h->tau_cap += h->phase1_offset;
 }
 
 void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double *nu, double *sigma) {
     if (!(tau > 0.0) || !h->moving) {
         *mu = h->mu0;
         *nu = h->nu0;
-        *sigma = h->sigma0 + h->g_rate * tau;
+        *sigma = h->sigma0 + h->g_rate * (tau > 0.0 ? tau : 0.0);
         return;
     }
-    double w, t = tau, s_extra = 0.0;
-    if (tau >= h->tau_cap) {
-        w = W_MIN;
-        s_extra = h->g_rate * (tau - h->tau_cap);
+    double v, t, dt, sg, s_extra = 0.0;
+    int k;
+    if (tau < h->tau_mid) {
+        k = 0;
+        const double guess = h->v0[0] + tau / h->res_re[h->anchor[0]];
+        v = solve_v(h, 0, tau, h->v0[0], h->v_end[0], guess);
+    } else if (tau < h->tau_cap) {
+        k = 1;
+        const double t1 = tau - h->phase1_offset;
+        const double guess = h->v0[1] + t1 / h->res_re[h->anchor[1]];
+        v = solve_v(h, 1, t1, W_MIN, h->v_end[1], guess);
     } else {
-        w = solve_w(h, tau);
+        k = 1;
+        v = W_MIN;
+        s_extra = h->g_rate * (tau - h->tau_cap);
     }
-    double dt, sg;
-    tau_of_w(h, w, &t, &dt, &sg);
-    const double delta = delta_of_w(h, w), ew = exp(w);
-    const double target = h->target;
+    tau_of_v(h, k, v, &t, &dt, &sg);
+    const double delta = delta_of_v(h, k, v), ev = exp(v);
+    const double anchor = h->anchor_root[k];
     /* 1 - mu, 1 + mu */
-    const double one_m = target == 1.0 ? ew : h->one_m0 - delta;
-    const double one_p = target == -1.0 ? ew : h->one_p0 + delta;
-    *mu = target - h->dir * ew;
+    const double one_m = anchor == 1.0 ? ev : h->one_m0 - delta;
+    const double one_p = anchor == -1.0 ? ev : h->one_p0 + delta;
+    *mu = anchor + h->anchor_sign[k] * ev;
     *nu = sqrt(fmax(0.0, one_m * one_p));
-    *sigma = (tau >= h->tau_cap ? h->sigma_cap : sg) + s_extra;
+    *sigma = sg + s_extra;
 }

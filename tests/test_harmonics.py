@@ -1,0 +1,332 @@
+"""The higher harmonics m13 ... m16, m23 ... m26 of harmonics.md.
+
+Checked against independent computations: NGDrift against the scipy reference; the
+reference's Chebyshev form against the sin(j gamma) definition; the sympy first
+approximation against (3.1) and against its own average of the rates; the C first
+approximation against the numpy twin (quadrature and integration) and against NGDrift
+(the physics), on unequal, mixed-sign coefficient sets.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from ngfmu.fmu.compiler import compile_executable
+from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.models import compensation as cm
+from ngfmu.models import harmonics as hm
+from ngfmu.models.reference import (
+    DriftParameters,
+    great_circle_angle,
+    scalar_rhs,
+    simulate_vector,
+    torque_vector,
+)
+from ngfmu.run.driver import FmuInstance
+from ngfmu.run.scenario import ScenarioError, scenario_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ROOT / "fmu_src" / "core"
+DEG = math.pi / 180
+NAMES = tuple(f"m{i}{j}" for i in (1, 2) for j in range(1, 7))
+
+#: unequal, mixed-sign: every coefficient of its own size and sign
+SPECTRUM = dict(m11=0.010, m12=-0.008, m13=0.006, m14=-0.0045, m15=0.003, m16=-0.0022,
+                m21=-0.007, m22=0.009, m23=-0.005, m24=0.004, m25=-0.0025, m26=0.0015)
+SPECTRUM_2 = dict(m11=-0.02, m12=0.005, m13=-0.004, m14=0.007, m15=-0.006, m16=0.002,
+                  m21=0.012, m22=-0.006, m23=0.008, m24=-0.003, m25=0.0035, m26=-0.002)
+
+DRIFT_CASES = {
+    "mid-latitude": dict(SPECTRUM, latitude=35 * DEG, rho0=70 * DEG, sigma0=0.4),
+    "southern": dict(SPECTRUM_2, latitude=-52 * DEG, rho0=125 * DEG, sigma0=-1.1),
+    "axis-north-pole": dict(SPECTRUM, latitude=-50 * DEG, rho0=0.0),
+    "axis-south-pole": dict(SPECTRUM_2, latitude=20 * DEG, rho0=math.pi, sigma0=0.7),
+    "site-north-pole": dict(SPECTRUM_2, latitude=math.pi / 2, rho0=40 * DEG),
+    "site-south-pole": dict(SPECTRUM, latitude=-math.pi / 2, rho0=155 * DEG, sigma0=2.0),
+    "equator": dict(SPECTRUM_2, latitude=0.0, rho0=90 * DEG, sigma0=0.2),
+}
+
+LIMIT_ARCSEC = 1e-5
+
+
+def _axis(result: np.ndarray, prefix: str = "k_") -> np.ndarray:
+    return np.column_stack([result[f"{prefix}x"], result[f"{prefix}y"], result[f"{prefix}z"]])
+
+
+def _load_tool(name: str):
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+# --------------------------------------------------------------------------- NGDrift
+
+
+@pytest.mark.parametrize("case", sorted(DRIFT_CASES))
+def test_ngdrift_with_six_harmonics_matches_scipy_over_30_days(ngdrift_fmu, case):
+    parameters = DRIFT_CASES[case]
+    with FmuInstance(ngdrift_fmu) as inst:
+        result = inst.run(parameters, stop_time=30 * DAY, output_interval=6 * 3600.0)
+    reference = simulate_vector(DriftParameters(**parameters), result["time"],
+                                rtol=1e-13, atol=1e-15)
+    error = great_circle_angle(_axis(result), reference) * RAD_TO_ARCSEC
+    assert error.max() <= LIMIT_ARCSEC, f"{case}: max error {error.max():.2e} arcsec"
+    # the harmonics matter: the same run without them is far away
+    two = {k: v for k, v in parameters.items() if k[:2] not in ("m1", "m2") or int(k[2]) <= 2}
+    without = simulate_vector(DriftParameters(**two), result["time"], rtol=1e-11)
+    assert (great_circle_angle(without, reference) * RAD_TO_ARCSEC).max() > 100.0
+
+
+def test_ngdrift_with_zero_harmonics_reproduces_the_reference_bit_for_bit(ngdrift_fmu):
+    make_references = _load_tool("make_references")
+    table = np.genfromtxt(ROOT / "tests/references/NGDrift/NGDrift_ref.csv", delimiter=",",
+                          names=True)
+    parameters = {**make_references.DRIFT_PARAMETERS,
+                  **{n: 0.0 for n in NAMES if int(n[2]) > 2}}
+    with FmuInstance(ngdrift_fmu) as inst:
+        result = inst.run(parameters, stop_time=table["time"][-1], output_interval=3600.0,
+                          tolerance=1e-12)
+    for column in ("k_x", "k_y", "k_z", "sigma", "drift_angle"):
+        assert np.array_equal(result[column], table[column]), column
+
+
+def test_reference_chebyshev_form_equals_the_sin_j_gamma_definition():
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        values = dict(zip(NAMES, rng.uniform(-0.05, 0.05, 12), strict=True))
+        p = DriftParameters(**values, latitude=rng.uniform(-1.5, 1.5))
+        mu, sigma, tau = rng.uniform(-0.95, 0.95), rng.uniform(-3, 3), rng.uniform(0, 7)
+        nu = math.sqrt(1 - mu * mu)
+        k = np.array([nu * math.cos(sigma), nu * math.sin(sigma), mu])
+        m = torque_vector(k, tau, p)
+        dmu, dsigma = scalar_rhs(tau, mu, sigma, p)  # sin(j gamma) for j >= 3
+        assert m[2] == pytest.approx(dmu, abs=1e-15)
+        assert (k[0] * m[1] - k[1] * m[0]) / nu**2 == pytest.approx(dsigma, abs=1e-14)
+
+
+# --------------------------------------------------------------------------- sympy
+
+
+def test_sympy_first_approximation_for_two_harmonics_is_3_1():
+    dh = _load_tool("derive_harmonics")
+    da = _load_tool("derive_averaging")
+    f, g = dh.averaged(2)
+    pm, ps = da.printed_first_approximation()
+    subs = {da.MU: dh.MU, da.S: dh.S, da.M11: dh.M1[0], da.M12: dh.M1[1], da.M21: dh.M2[0],
+            da.M22: dh.M2[1]}
+    assert sp.expand(f - pm.subs(subs, simultaneous=True)) == 0
+    assert sp.expand(g - ps.subs(subs, simultaneous=True)) == 0
+
+
+def test_sympy_averages_from_q_polynomials_equal_the_average_of_the_rates():
+    dh = _load_tool("derive_harmonics")
+    f, g = dh.averaged()
+    f_def, g_def = dh.averaged_by_definition()
+    assert sp.expand(f - f_def) == 0
+    assert sp.expand(g - g_def) == 0
+    assert sp.Poly(f, dh.MU).degree() == dh.N_HARMONICS + 1
+
+
+@pytest.mark.parametrize("j", range(1, 7))
+def test_sympy_conservative_part_of_each_harmonic_leaves_mu_bar_unchanged(j):
+    dh = _load_tool("derive_harmonics")
+    c = dh.cos_gamma()
+    conservative_dmu = -sp.chebyshevu(j - 1, c) * dh.C * dh.NU * dh.SIN_THETA
+    assert dh._reduce(dh._mean(conservative_dmu)) == 0
+    # and the non-conservative part of each harmonic does move it
+    non_conservative = sp.chebyshevu(j - 1, c) * (dh.S - c * dh.MU)
+    assert dh._reduce(dh._mean(non_conservative)) != 0
+
+
+def test_generated_harmonic_terms_are_current():
+    gen = _load_tool("gen_harmonic_terms_c")
+    for name, text in gen.generated().items():
+        assert (CORE / name).read_text() == text, f"{name}: run tools/gen_harmonic_terms_c.py"
+
+
+def test_numpy_twin_polynomials_equal_the_sympy_ones():
+    dh = _load_tool("derive_harmonics")
+    f, g = dh.averaged()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        values = rng.uniform(-0.03, 0.03, 12)
+        lat = rng.uniform(-1.5, 1.5)
+        p = cm.CompensatorParameters(latitude=lat)
+        p = DriftParameters(**dict(zip(NAMES, values, strict=True)), latitude=lat)
+        b, gg = hm.first_polynomials(p)
+        subs = {**dict(zip(dh.M1, values[:6], strict=True)),
+                **dict(zip(dh.M2, values[6:], strict=True)), dh.S: math.sin(lat)}
+        for mu in (-0.9, -0.3, 0.2, 0.7):
+            assert float(f.subs({**subs, dh.MU: mu})) == pytest.approx(
+                (1 - mu * mu) * b(mu), rel=1e-12, abs=1e-17)
+            assert float(g.subs({**subs, dh.MU: mu})) == pytest.approx(gg(mu), rel=1e-12,
+                                                                         abs=1e-17)
+
+
+# --------------------------------------------------------------------------- C method 1
+
+
+@pytest.fixture(scope="module")
+def shim(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    sources = [str(CORE / n) for n in ("first_approximation.c", "harmonic_first.c",
+                                         "harmonic_terms.c", "drift_field.c")]
+    sources.append(str(ROOT / "tests" / "c" / "harmonic_shim.c"))
+    path = compile_executable(CORE, sources, tmp_path_factory.mktemp("harmonics") / "libhs.so",
+                              ["-O2", "-fPIC", "-shared"])
+    lib = ctypes.CDLL(str(path))
+    assert lib.hs_width() == 11
+    return lib
+
+
+def _c_eval(lib: ctypes.CDLL, rows: list[list[float]]) -> np.ndarray:
+    pts = np.ascontiguousarray(rows, dtype=float).reshape(-1, 16)
+    out = np.empty((len(pts), 11))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    lib.hs_batch(len(pts), pts.ctypes.data_as(ptr), out.ctypes.data_as(ptr))
+    return out
+
+
+def _row(p: DriftParameters, tau: float) -> list[float]:
+    m1, m2 = p.harmonics()
+    return [*m1, *m2, p.latitude, p.rho0, p.sigma0, tau]
+
+
+TAUS = (0.0, 1e-6, 1e-3, 0.5, 3.0, 30.0, 300.0, 3000.0, 3e4, 1e6)
+
+
+def _random_parameters(rng: np.random.Generator, scale: float = 0.02, **fixed) -> DriftParameters:
+    values = dict(zip(NAMES, rng.uniform(-scale, scale, 12), strict=True))
+    angles = dict(latitude=rng.uniform(-90, 90) * DEG, rho0=rng.uniform(0, 180) * DEG,
+                  sigma0=rng.uniform(-3, 3))
+    return DriftParameters(**{**values, **angles, **fixed})
+
+
+def test_c_first_approximation_matches_the_numpy_twin(shim):
+    rng = np.random.default_rng(2026)
+    cases = [_random_parameters(rng) for _ in range(30)]
+    cases += [_random_parameters(rng, rho0=0.0), _random_parameters(rng, rho0=math.pi),
+              _random_parameters(rng, rho0=1e-9), _random_parameters(rng, rho0=math.pi - 1e-7),
+              _random_parameters(rng, latitude=math.pi / 2), _random_parameters(rng, latitude=0.0)]
+    regimes = set()
+    for p in cases:
+        taus = np.array(TAUS)
+        c = _c_eval(shim, [_row(p, t) for t in taus])
+        _, mu, nu, sigma = hm.first_approximation(p, taus)
+        label = f"{p}"
+        assert np.abs(c[:, 0] - mu).max() <= 1e-10, label
+        assert np.all(np.abs(c[:, 1] - nu) <= 1e-10 * np.maximum(nu, 1e-3)), label
+        assert np.all(np.abs(c[:, 2] - sigma) <= 1e-10 * np.maximum(1.0, np.abs(sigma))), label
+        assert c[0, 3] == hm.regime(p), label
+        assert c[0, 4] == pytest.approx(hm.mu_star(p), abs=1e-9), label
+        if c[0, 3] in (1, 2, 3):
+            assert mu[-1] == pytest.approx(hm.limit_mu(p), abs=1e-8), label
+        regimes.add(int(c[0, 3]))
+    assert {1, 2, 3, 4} <= regimes
+
+
+def test_c_general_form_with_two_harmonics_is_the_closed_form_of_3_1(shim):
+    """A negligible m13 = 1e-300 switches the C to the general form: it must give the
+    two-harmonic closed form (compensation.first_approximation) and the regimes of (3.1)."""
+    rng = np.random.default_rng(7)
+    seen = set()
+    for _ in range(40):
+        p = _random_parameters(rng)
+        p2 = DriftParameters(**{n: getattr(p, n) for n in ("m11", "m12", "m21", "m22")},
+                             latitude=p.latitude, rho0=p.rho0, sigma0=p.sigma0)
+        rows = [_row(p2, t) for t in TAUS]
+        for r in rows:
+            r[2] = 1e-300
+        c = _c_eval(shim, rows)
+        exact = cm.first_approximation(p2, np.array(TAUS))
+        assert np.abs(c[:, 0] - exact.mu).max() <= 1e-10
+        assert np.all(np.abs(c[:, 2] - exact.sigma) <= 1e-10 * np.maximum(1, np.abs(exact.sigma)))
+        assert c[0, 3] == cm.regime(p2)
+        expected_star = cm.mu_star(p2) if cm.regime(p2) in (3, 4) else cm.limit_mu(p2)
+        assert c[0, 4] == pytest.approx(expected_star, abs=1e-12)
+        seen.add(int(c[0, 3]))
+    assert seen == {1, 2, 3, 4}
+
+
+# --------------------------------------------------------------------------- NGCompensator
+
+
+def _compensator_run(fmu: Path, parameters: dict, method: str, days: float, step: float):
+    from ngfmu.fmu.variables import COMPENSATION_METHOD
+
+    with FmuInstance(fmu) as inst:
+        return inst.run({**parameters, "method": COMPENSATION_METHOD.value(method)},
+                        stop_time=days * DAY, output_interval=step)
+
+
+def _drift_run(fmu: Path, parameters: dict, days: float, step: float):
+    with FmuInstance(fmu) as inst:
+        return inst.run(parameters, stop_time=days * DAY, output_interval=step)
+
+
+@pytest.mark.parametrize("case", ["mid-latitude", "southern", "axis-north-pole"])
+def test_compensator_numerical_is_ngdrift(fmu_dir, case):
+    parameters = DRIFT_CASES[case]
+    truth = _drift_run(fmu_dir / "NGDrift.fmu", parameters, 10, 6 * 3600.0)
+    pred = _compensator_run(fmu_dir / "NGCompensator.fmu", parameters, "numerical", 10,
+                            6 * 3600.0)
+    assert np.array_equal(_axis(pred, "k_hat_"), _axis(truth))
+
+
+def _scaled(eps: float, **angles) -> dict:
+    """Every coefficient eps/j with mixed signs (harmonics.md's error-order setting)."""
+    signs = {"m1": (1, -1, -1, 1, 1, -1), "m2": (-1, 1, -1, -1, 1, 1)}
+    out = {f"{i}{j}": signs[i][j - 1] * eps / j for i in ("m1", "m2") for j in range(1, 7)}
+    return {**out, **angles}
+
+
+@pytest.mark.parametrize("angles", [dict(latitude=40 * DEG, rho0=60 * DEG, sigma0=0.3),
+                                    dict(latitude=-65 * DEG, rho0=135 * DEG, sigma0=-2.0)])
+def test_compensator_first_against_ngdrift_error_is_first_order(fmu_dir, angles):
+    errors = []
+    for eps in (0.004, 0.002):
+        parameters = _scaled(eps, **angles)
+        truth = _drift_run(fmu_dir / "NGDrift.fmu", parameters, 1, 600.0)
+        pred = _compensator_run(fmu_dir / "NGCompensator.fmu", parameters, "first", 1, 600.0)
+        errors.append(great_circle_angle(_axis(pred, "k_hat_"), _axis(truth)).max())
+    slope = math.log(errors[0] / errors[1]) / math.log(2.0)
+    assert 0.9 <= slope <= 1.3, f"slope {slope:.2f}, errors {errors}"
+
+
+def test_compensator_regime_and_mu_star_with_harmonics(fmu_dir):
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        p = _random_parameters(rng)
+        values = {n: getattr(p, n) for n in NAMES}
+        values.update(latitude=p.latitude, rho0=p.rho0, sigma0=p.sigma0)
+        out = _compensator_run(fmu_dir / "NGCompensator.fmu", values, "first", 0.1, 3600.0)
+        assert out["regime"][-1] == hm.regime(p)
+        assert out["mu_star"][-1] == pytest.approx(hm.mu_star(p), abs=1e-9)
+
+
+# --------------------------------------------------------------------------- scenario
+
+
+def test_scenario_takes_the_harmonics():
+    s = scenario_from_dict({"gyro": {"m13": 0.002, "m26": -0.001},
+                            "compensator": {"m13": 0.0021}})
+    assert s.gyro["m13"] == 0.002
+    assert s.gyro["m26"] == -0.001
+    assert s.gyro["m14"] == 0.0
+    assert s.gyro["m11"] == 0.01
+    assert s.compensator["m13"] == 0.0021
+    assert s.compensator["m26"] == -0.001  # the [gyro] value: a calibrated compensator
+    assert s.drift_parameters()["m26"] == -0.001
+    with pytest.raises(ScenarioError, match=r"\[gyro\] m25 = 2"):
+        scenario_from_dict({"gyro": {"m25": 2}})
