@@ -291,17 +291,22 @@ def _scaled(eps: float, **angles) -> dict:
     return {**out, **angles}
 
 
+ORDER_WINDOWS = {"first": (0.9, 1.3), "improved": (1.8, 2.3)}
+
+
+@pytest.mark.parametrize("method", sorted(ORDER_WINDOWS))
 @pytest.mark.parametrize("angles", [dict(latitude=40 * DEG, rho0=60 * DEG, sigma0=0.3),
                                     dict(latitude=-65 * DEG, rho0=135 * DEG, sigma0=-2.0)])
-def test_compensator_first_against_ngdrift_error_is_first_order(fmu_dir, angles):
+def test_compensator_error_order_against_ngdrift(fmu_dir, angles, method):
     errors = []
     for eps in (0.004, 0.002):
         parameters = _scaled(eps, **angles)
         truth = _drift_run(fmu_dir / "NGDrift.fmu", parameters, 1, 600.0)
-        pred = _compensator_run(fmu_dir / "NGCompensator.fmu", parameters, "first", 1, 600.0)
+        pred = _compensator_run(fmu_dir / "NGCompensator.fmu", parameters, method, 1, 600.0)
         errors.append(great_circle_angle(_axis(pred, "k_hat_"), _axis(truth)).max())
     slope = math.log(errors[0] / errors[1]) / math.log(2.0)
-    assert 0.9 <= slope <= 1.3, f"slope {slope:.2f}, errors {errors}"
+    low, high = ORDER_WINDOWS[method]
+    assert low <= slope <= high, f"{method}: slope {slope:.2f}, errors {errors}"
 
 
 def test_compensator_regime_and_mu_star_with_harmonics(fmu_dir):
@@ -330,3 +335,23 @@ def test_scenario_takes_the_harmonics():
     assert s.drift_parameters()["m26"] == -0.001
     with pytest.raises(ScenarioError, match=r"\[gyro\] m25 = 2"):
         scenario_from_dict({"gyro": {"m25": 2}})
+
+
+def test_c_improved_first_approximation_matches_the_numpy_twin(shim):
+    rng = np.random.default_rng(99)
+    for _ in range(20):
+        p = _random_parameters(rng, rho0=rng.uniform(20, 160) * DEG)
+        taus = np.array([0.0, 0.3, 2.0, 10.0, 40.0])
+        c = _c_eval(shim, [_row(p, t) for t in taus])
+        expected = cm.improved_first_approximation(p, taus).axis
+        assert great_circle_angle(c[:, 8:11], expected).max() <= 1e-10, f"{p}"
+
+
+def test_sympy_improved_terms_for_two_harmonics_are_3_4():
+    """The construction of method 2 with general A, B gives, for N = 2, (3.4) as printed."""
+    dh = _load_tool("derive_harmonics")
+    da = _load_tool("derive_averaging")
+    u, v = dh.periodic_from_zero(2)
+    pu, pv = da.printed_u1_from_zero()
+    assert da.f_is_zero(da.f_sub(da.trig_to_fourier(u), da.trig_to_fourier(pu)))
+    assert da.f_is_zero(da.f_sub(da.trig_to_fourier(v), da.trig_to_fourier(pv)))

@@ -33,6 +33,7 @@ MU = sp.Symbol("mu", real=True)
 NU = sp.Symbol("nu", positive=True)
 S, C = sp.symbols("s c", real=True)  # sin, cos of the latitude
 E = sp.Symbol("E")  # exp(i theta)
+THETA, SIGMA = sp.symbols("theta sigma", real=True)  # tau - sigma-bar, sigma-bar
 N_HARMONICS = 6
 M1 = sp.symbols("m11:17", real=True)  # m11 ... m16
 M2 = sp.symbols("m21:27", real=True)  # m21 ... m26
@@ -129,6 +130,78 @@ def averaged_by_definition(n: int = N_HARMONICS) -> tuple[sp.Expr, sp.Expr]:
     return f, sp.expand(q.as_expr())
 
 
+@functools.cache
+def chart_fourier(n: int = N_HARMONICS) -> tuple[dict[int, tuple[sp.Expr, sp.Expr]], ...]:
+    """The theta-Fourier coefficients of mu' and of nu^2 sigma' (n harmonics):
+    rate = <rate> + sum_h (a_h cos(h theta) + b_h sin(h theta)), h = 1 ... n + 1, as
+    ({h: (a_h, b_h)} for mu', {h: (a_h, b_h)} for nu^2 sigma'); polynomials in mu, nu, s, c
+    (nu^2 = 1 - mu^2 and c^2 = 1 - s^2 reduced)."""
+    out = []
+    for rate in rates(n):
+        rate = sp.expand(rate)
+        coeff: dict[int, sp.Expr] = {}
+        for term in sp.Add.make_args(rate):
+            h = int(term.as_powers_dict().get(E, 0))
+            coeff[h] = coeff.get(h, sp.Integer(0)) + term / E**h
+        series = {}
+        for h in range(1, n + 2):
+            plus, minus = coeff.get(h, sp.Integer(0)), coeff.get(-h, sp.Integer(0))
+            a, b = _reduce(plus + minus), _reduce(sp.I * (plus - minus))
+            if a.has(sp.I) or b.has(sp.I):
+                raise ValueError("complex Fourier coefficient")
+            if a != 0 or b != 0:
+                series[h] = (a, b)
+        out.append(series)
+    return tuple(out)
+
+
+def periodic_from_zero(n: int = N_HARMONICS) -> tuple[sp.Expr, sp.Expr]:
+    """(u, v) of the improved first approximation with n harmonics, the construction of
+    (3.4): integrals from 0 of the oscillating parts at frozen mu-bar, sigma-bar, in
+    theta = tau - sigma-bar and sigma-bar (symbols THETA, SIGMA); v = (nu^2 sigma' part)/nu^2."""
+    out = []
+    for series in chart_fourier(n):
+        total = sp.Integer(0)
+        for h, (a, b) in series.items():
+            total += (a * (sp.sin(h * THETA) + sp.sin(h * SIGMA))
+                      + b * (sp.cos(h * SIGMA) - sp.cos(h * THETA))) / h
+        out.append(total)
+    return out[0], out[1] / NU**2
+
+
+def emit_c_periodic(prefix: str = "ng_harm_") -> str:
+    """C99 source of ``void <prefix>periodic(const double m1[6], const double m2[6],
+    double s, double c, double mu, double nu, double a[2][7], double b[2][7])``: the
+    coefficients a_h, b_h (h = 1 ... 7, index h - 1) of cos(h theta), sin(h theta) in mu'
+    (row 0) and nu^2 sigma' (row 1), per unit tau."""
+    from sympy.codegen.rewriting import create_expand_pow_optimization, optimize
+
+    expand_pow = create_expand_pow_optimization(8)
+    names = {**{M1[j]: sp.Symbol(f"m1[{j}]") for j in range(N_HARMONICS)},
+             **{M2[j]: sp.Symbol(f"m2[{j}]") for j in range(N_HARMONICS)},
+             S: sp.Symbol("s"), C: sp.Symbol("c")}
+    exprs, outs = [], []
+    for row, series in enumerate(chart_fourier()):
+        for h in range(1, N_HARMONICS + 2):
+            a, b = series.get(h, (sp.Integer(0), sp.Integer(0)))
+            exprs += [a.subs(names, simultaneous=True), b.subs(names, simultaneous=True)]
+            outs += [f"a[{row}][{h - 1}]", f"b[{row}][{h - 1}]"]
+    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"))
+    lines = [
+        "",
+        f"void {prefix}periodic(const double m1[6], const double m2[6], double s, double c, "
+        "double mu, double nu, double a[2][7], double b[2][7])",
+        "{",
+    ]
+    for sym, val in repl:
+        lines.append(f"    const double {sym} = "
+                     f"{sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
+    for name, val in zip(outs, reduced, strict=True):
+        lines.append(f"    {name} = {sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
+    lines += ["}", ""]
+    return "\n".join(lines)
+
+
 def emit_c_first(prefix: str = "ng_harm_") -> str:
     """C99 source of ``void <prefix>averaged(const double m1[6], const double m2[6],
     double s, double b[6], double g[6])``: the coefficients of mu^0 ... mu^5 of b(mu) and
@@ -167,7 +240,7 @@ def emit_c_first(prefix: str = "ng_harm_") -> str:
     for name, val in zip(outs, reduced, strict=True):
         lines.append(f"    {name} = {sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
     lines += ["}", ""]
-    return "\n".join(lines)
+    return "\n".join(lines) + emit_c_periodic(prefix)
 
 
 def emit_h_first(prefix: str = "ng_harm_") -> str:
@@ -182,6 +255,10 @@ def emit_h_first(prefix: str = "ng_harm_") -> str:
         " * s = sin(latitude). */",
         f"void {prefix}averaged(const double m1[6], const double m2[6], double s, "
         "double b[6], double g[6]);",
+        "/* mu' = F + sum_h a[0][h-1] cos(h theta) + b[0][h-1] sin(h theta), likewise nu^2 sigma'",
+        " * with row 1 (h = 1 ... 7), at (mu, nu); s, c = sin, cos(latitude). */",
+        f"void {prefix}periodic(const double m1[6], const double m2[6], double s, double c, "
+        "double mu, double nu, double a[2][7], double b[2][7]);",
         "",
         "#endif /* NGFMU_HARMONIC_TERMS_H */",
         "",

@@ -50,6 +50,7 @@ typedef struct {
     int n_poly;       /* sigma-bar: + sum_d poly[d] (mu - mu0)^(d+1), the polynomial part */
     double poly[6];
     double tau_cap, sigma_cap; /* beyond tau_cap mu-bar is at mu* to machine precision */
+    double m1[6], m2[6], sin_lat, cos_lat; /* for the periodic terms of method 2 */
 } HarmonicFirst;
 
 /* Regime (harmonics.md; for two harmonics the codes of first_approximation_regime):
@@ -63,6 +64,10 @@ typedef struct {
  * where the axis tends to one from the side it approaches algebraically, slowly; there
  * the partial fractions lose accuracy like the inverse distance of the nearby roots. */
 void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p);
+/* Method 2's periodic terms with the harmonics, the construction of (3.4): u and nu^2 v at
+ * (mu-bar, nu-bar, sigma-bar) and tau (v = the second / nu-bar^2). */
+void harmonic_periodic_terms(const HarmonicFirst *h, double mu, double nu, double sigma, double tau, double *u,
+                             double *v_nu2);
 /* mu-bar, nu-bar, sigma-bar at tau >= 0 (tau <= 0: the initial values). */
 void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double *nu, double *sigma);
 

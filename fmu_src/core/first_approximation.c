@@ -445,14 +445,21 @@ int improved_first_approximation_axis(const FirstApproximation *fa, double tau, 
     const double c2 = (cos(2.0 * sb) - cos(2.0 * th)) / 2.0;
     const double s1 = sin(sb) + sin(th);
     const double s2 = (sin(2.0 * sb) + sin(2.0 * th)) / 2.0;
-    const double u = (-m11 * nb * c * c1 + m12 * (mb * nb * s2p * c1 + nb * nb * c2p * c2) - m21 * mb * nb * c * s1 +
-                      m22 * (nb * (2.0 * mb * mb - 1.0) * s2p * s1 + mb * nb * nb * c2p * s2));
+    double u, v_nu2 = 0.0;
+    if (fa->harmonics)
+        harmonic_periodic_terms(&fa->h, mb, nb, sb, tau, &u, &v_nu2);
+    else
+        u = (-m11 * nb * c * c1 + m12 * (mb * nb * s2p * c1 + nb * nb * c2p * c2) - m21 * mb * nb * c * s1 +
+             m22 * (nb * (2.0 * mb * mb - 1.0) * s2p * s1 + mb * nb * nb * c2p * s2));
     int pole = fa->on_pole || !(nb > 0.0);
     double v = 0.0;
     if (!pole) {
         const double inv_nu = 1.0 / nb;
-        v = (-m11 * mb * inv_nu * c * s1 + m12 * ((2.0 * mb * mb - 1.0) * s2p * s1 * inv_nu + mb * c2p * s2) +
-             m21 * c * c1 * inv_nu - m22 * (mb * inv_nu * s2p * c1 + c2p * c2));
+        if (fa->harmonics)
+            v = v_nu2 * inv_nu * inv_nu;
+        else
+            v = (-m11 * mb * inv_nu * c * s1 + m12 * ((2.0 * mb * mb - 1.0) * s2p * s1 * inv_nu + mb * c2p * s2) +
+                 m21 * c * c1 * inv_nu - m22 * (mb * inv_nu * s2p * c1 + c2p * c2));
         pole = !isfinite(v) || !isfinite(sb + v);
     }
     if (pole) {

@@ -219,6 +219,12 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     double m1[6], m2[6], b[N_COEF], g[N_COEF];
     drift_estimate_harmonics(p, m1, m2);
     const double s = sin(p->latitude);
+    for (int j = 0; j < 6; j++) {
+        h->m1[j] = m1[j];
+        h->m2[j] = m2[j];
+    }
+    h->sin_lat = s;
+    h->cos_lat = cos(p->latitude);
     ng_harm_averaged(m1, m2, s, b, g);
     const double mu0 = cos(p->rho0), sin_rho0 = sin(p->rho0);
     const double nu0 = fabs(sin_rho0);
@@ -411,4 +417,29 @@ void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double 
     *mu = anchor + h->anchor_sign[k] * ev;
     *nu = sqrt(fmax(0.0, one_m * one_p));
     *sigma = sg + s_extra;
+}
+
+void harmonic_periodic_terms(const HarmonicFirst *h, double mu, double nu, double sigma, double tau, double *u,
+                             double *v_nu2) {
+    double a[2][7], b[2][7];
+    ng_harm_periodic(h->m1, h->m2, h->sin_lat, h->cos_lat, mu, nu, a, b);
+    /* int_0^tau cos(h theta') = (sin h theta + sin h sigma)/h,
+     * int_0^tau sin(h theta') = (cos h sigma - cos h theta)/h, theta = tau - sigma */
+    const double theta = tau - sigma;
+    const double ct = cos(theta), st = sin(theta), cs = cos(sigma), ss = sin(sigma);
+    double cth = 1.0, sth = 0.0, csh = 1.0, ssh = 0.0;
+    double su = 0.0, sv = 0.0;
+    for (int k = 0; k < 7; k++) {
+        const double cth1 = cth * ct - sth * st, sth1 = sth * ct + cth * st;
+        const double csh1 = csh * cs - ssh * ss, ssh1 = ssh * cs + csh * ss;
+        cth = cth1;
+        sth = sth1;
+        csh = csh1;
+        ssh = ssh1;
+        const double ic = (sth + ssh) / (k + 1), is = (csh - cth) / (k + 1);
+        su += a[0][k] * ic + b[0][k] * is;
+        sv += a[1][k] * ic + b[1][k] * is;
+    }
+    *u = su;
+    *v_nu2 = sv;
 }

@@ -6,5 +6,8 @@
  * of the first approximation with six harmonics; m1 = m11..m16, m2 = m21..m26,
  * s = sin(latitude). */
 void ng_harm_averaged(const double m1[6], const double m2[6], double s, double b[6], double g[6]);
+/* mu' = F + sum_h a[0][h-1] cos(h theta) + b[0][h-1] sin(h theta), likewise nu^2 sigma'
+ * with row 1 (h = 1 ... 7), at (mu, nu); s, c = sin, cos(latitude). */
+void ng_harm_periodic(const double m1[6], const double m2[6], double s, double c, double mu, double nu, double a[2][7], double b[2][7]);
 
 #endif /* NGFMU_HARMONIC_TERMS_H */

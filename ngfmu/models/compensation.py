@@ -39,6 +39,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.integrate import solve_ivp
 
+from ngfmu.models import harmonics
+
 __all__ = [
     "EARTH_RATE",
     "CompensatorParameters",
@@ -195,7 +197,11 @@ def regime(p: ParametersLike) -> int:
         4: away from the unstable mu*, to the north pole if mu0 > mu*, to the south pole
            if mu0 < mu* (|f1mu| < |f2mu|, f2mu < 0);
         0: boundary |f1mu| = |f2mu| (including f1mu = f2mu = 0), not covered by the table.
+
+    With higher harmonics (m13 ... m26, harmonics.md): :func:`ngfmu.models.harmonics.regime`.
     """
+    if harmonics.has_harmonics(p):
+        return harmonics.regime(p)
     f1, f2, _, _ = first_approximation_coefficients(p)
     if abs(f1) > abs(f2):
         return 1 if f1 > 0 else 2
@@ -205,7 +211,11 @@ def regime(p: ParametersLike) -> int:
 
 
 def mu_star(p: ParametersLike) -> float | None:
-    """Interior equilibrium mu* = f1mu/f2mu of (3.1) (|mu*| < 1), or None if there is none."""
+    """Interior equilibrium mu* = f1mu/f2mu of (3.1) (|mu*| < 1), or None if there is none.
+
+    With higher harmonics: the interior equilibrium of the regime (3, 4 or 5), else None."""
+    if harmonics.has_harmonics(p):
+        return harmonics.mu_star(p) if harmonics.regime(p) in (3, 4, 5) else None
     f1, f2, _, _ = first_approximation_coefficients(p)
     if abs(f1) < abs(f2):
         return f1 / f2
@@ -214,6 +224,8 @@ def mu_star(p: ParametersLike) -> float | None:
 
 def limit_mu(p: ParametersLike) -> float:
     """lim mu-bar(tau) for tau -> infinity of (3.1) (cos of the limiting polar distance)."""
+    if harmonics.has_harmonics(p):
+        return harmonics.limit_mu(p)
     a, b, _, _ = first_approximation_coefficients(p)
     mu0 = math.cos(p.rho0)
     if math.sin(p.rho0) == 0.0 or a - b * mu0 == 0.0:
@@ -478,10 +490,16 @@ def first_approximation(p: ParametersLike, tau: npt.ArrayLike) -> FirstApproxima
         p: coefficients (dimensionless), latitude, rho0, sigma0 (rad).
         tau: dimensionless times (any shape; flattened).
 
+    With higher harmonics (harmonics.md): mu-bar' = F(mu-bar), sigma-bar' = G(mu-bar) of
+    :func:`ngfmu.models.harmonics.first_approximation` (tau >= 0; int mu-bar is NaN).
+
     Returns:
         mu-bar, nu-bar, sigma-bar (rad), int mu-bar and the axis at ``tau``.
     """
     tau_arr = np.atleast_1d(np.asarray(tau, dtype=float)).ravel()
+    if harmonics.has_harmonics(p):
+        t, mu_h, nu_h, sigma_h = harmonics.first_approximation(p, tau_arr)
+        return FirstApproximation(t, mu_h, nu_h, sigma_h, np.full_like(t, np.nan))
     a, b, f1s, f2s = first_approximation_coefficients(p)
     mu, nu, integral = _closed_form_mu(a, b, p.rho0, tau_arr)
     sigma = p.sigma0 + f1s * tau_arr - f2s * integral
@@ -503,6 +521,9 @@ def improved_first_approximation(p: ParametersLike, tau: npt.ArrayLike) -> Predi
     """
     fa = first_approximation(p, tau)
     mb, nb, sb, t = fa.mu, fa.nu, fa.sigma, fa.tau
+    if harmonics.has_harmonics(p):  # the same construction, the terms by quadrature
+        u, v = harmonics.improved_terms(p, mb, nb, sb, t)
+        return _improved_axis(t, mb, nb, sb, u, v)
     s, c = math.sin(p.latitude), math.cos(p.latitude)
     s2p, c2p = 2.0 * s * c, c * c
     th = t - sb
@@ -520,6 +541,11 @@ def improved_first_approximation(p: ParametersLike, tau: npt.ArrayLike) -> Predi
              + p.m12 * ((2 * mb * mb - 1) * s2p * s1 * inv_nu + mb * c2p * s2)
              + p.m21 * c * c1 * inv_nu
              - p.m22 * (mb * inv_nu * s2p * c1 + c2p * c2))
+    return _improved_axis(t, mb, nb, sb, u, v)
+
+
+def _improved_axis(t: _FloatArray, mb: _FloatArray, nb: _FloatArray, sb: _FloatArray,
+                   u: _FloatArray, v: _FloatArray) -> Prediction:
     mu = np.clip(mb + u, -1.0, 1.0)
     sigma = sb + v
     nu = np.sqrt(np.maximum(0.0, (1.0 - mu) * (1.0 + mu)))
