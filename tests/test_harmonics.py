@@ -291,7 +291,7 @@ def _scaled(eps: float, **angles) -> dict:
     return {**out, **angles}
 
 
-ORDER_WINDOWS = {"first": (0.9, 1.3), "improved": (1.8, 2.3)}
+ORDER_WINDOWS = {"first": (0.9, 1.3), "improved": (1.8, 2.3), "second": (2.8, 3.3)}
 
 
 @pytest.mark.parametrize("method", sorted(ORDER_WINDOWS))
@@ -355,3 +355,54 @@ def test_sympy_improved_terms_for_two_harmonics_are_3_4():
     pu, pv = da.printed_u1_from_zero()
     assert da.f_is_zero(da.f_sub(da.trig_to_fourier(u), da.trig_to_fourier(pu)))
     assert da.f_is_zero(da.f_sub(da.trig_to_fourier(v), da.trig_to_fourier(pv)))
+
+
+# --------------------------------------------------------------------------- C method 3
+
+
+@pytest.fixture(scope="module")
+def shim3(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    sources = [str(CORE / n) for n in ("second_approximation.c", "second_order_terms.c",
+                                         "harmonic_second.c", "harmonic_first.c",
+                                         "harmonic_terms.c", "dop853.c", "drift_field.c")]
+    sources.append(str(ROOT / "tests" / "c" / "harmonic_shim.c"))
+    sources.append(str(CORE / "first_approximation.c"))
+    path = compile_executable(CORE, sources, tmp_path_factory.mktemp("harmonics3") / "libhs3.so",
+                              ["-O2", "-fPIC", "-shared"])
+    return ctypes.CDLL(str(path))
+
+
+def _c_second(lib: ctypes.CDLL, row: list[float], taus: np.ndarray) -> np.ndarray:
+    pt = np.ascontiguousarray(row[:15], dtype=float)
+    t = np.ascontiguousarray(taus, dtype=float)
+    out = np.empty((len(t), 3))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    status = lib.hs_second(pt.ctypes.data_as(ptr), len(t), t.ctypes.data_as(ptr),
+                           out.ctypes.data_as(ptr))
+    assert status == 0
+    return out
+
+
+def test_c_second_with_harmonics_matches_the_numpy_twin(shim3):
+    rng = np.random.default_rng(31)
+    taus = np.array([0.0, 0.4, 3.0, 20.0, 60.0])
+    for _ in range(6):
+        p = _random_parameters(rng, scale=0.01)
+        c = _c_second(shim3, _row(p, 0.0), taus)
+        expected = cm.second_order_approximation(p, taus).axis
+        assert great_circle_angle(c, expected).max() <= 1e-10, f"{p}"
+
+
+def test_c_second_general_form_with_two_harmonics_is_the_generated_one(shim3):
+    """m13 = 1e-300 switches the C to the spectral-fit form; with two harmonics it must give
+    the sympy-generated polynomials of second_order_terms.c (to rounding)."""
+    rng = np.random.default_rng(8)
+    taus = np.array([0.0, 0.7, 5.0, 40.0, 200.0])
+    for _ in range(6):
+        p = _random_parameters(rng, scale=0.03)
+        row = _row(DriftParameters(**{n: getattr(p, n) for n in ("m11", "m12", "m21", "m22")},
+                                   latitude=p.latitude, rho0=p.rho0, sigma0=p.sigma0), 0.0)
+        generated = _c_second(shim3, row, taus)
+        row[2] = 1e-300
+        general = _c_second(shim3, row, taus)
+        assert great_circle_angle(general, generated).max() <= 1e-11

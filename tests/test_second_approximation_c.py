@@ -40,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
 SHIM = ROOT / "tests" / "c" / "second_approximation_shim.c"
 SOURCES = (CORE / "second_approximation.c", CORE / "second_order_terms.c", CORE / "dop853.c",
+           CORE / "harmonic_second.c", CORE / "harmonic_first.c", CORE / "harmonic_terms.c",
            CORE / "drift_field.c", SHIM)
 WIDTH = 5  # k[0..2], sigma, status (see the shim)
 TOL = 1e-13  # integrator tolerance of the C in the comparisons (numpy's default rtol)

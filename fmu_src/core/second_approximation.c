@@ -80,9 +80,12 @@ static int normalize_checked(double v[3]) {
 
 /* (Kt + U~1(Kt) + U~2(Kt)) / |.| for a unit Earth-frame axis Kt; Kt itself if that is 0.
  * ucoef from ng_avg2_u_coefficients. */
-static void earth_axis(const double ucoef[NG_AVG2_U_NCOEF], const double Kt[3], double v[3]) {
+static void earth_axis(const SecondApproximation *sa, const double Kt[3], double v[3]) {
     double u[3];
-    ng_avg2_u_eval(ucoef, Kt, u);
+    if (sa->harmonics)
+        hs_u(&sa->hs, Kt, u);
+    else
+        ng_avg2_u_eval(sa->ucoef, Kt, u);
     for (int i = 0; i < 3; i++) v[i] = Kt[i] + u[i];
     if (!normalize_checked(v)) {
         for (int i = 0; i < 3; i++) v[i] = Kt[i];
@@ -98,13 +101,23 @@ static void averaged_rhs(double tau, const double *y, double *dydt, const void *
     dydt[1] = ng_avg2_omega(coef, mu);
 }
 
+/* The same with the harmonics; ctx is the HarmonicSecond. */
+static void harmonic_averaged_rhs(double tau, const double *y, double *dydt, const void *ctx) {
+    const HarmonicSecond *hs = (const HarmonicSecond *)ctx;
+    double omega, w;
+    (void)tau;
+    hs_rates(hs, tanh(y[0]), &omega, &w);
+    dydt[0] = w;
+    dydt[1] = omega;
+}
+
 /* K0 on the unit sphere with earth_axis(K0) = k0 (at tau = 0 the frames coincide). */
-static void invert_initial(const double ucoef[NG_AVG2_U_NCOEF], const double k0[3], double K[3]) {
+static void invert_initial(const SecondApproximation *sa, const double k0[3], double K[3]) {
     double previous = HUGE_VAL;
     for (int i = 0; i < 3; i++) K[i] = k0[i];
     for (int it = 0; it < SA_INVERSION_MAX_ITER; it++) {
         double pred[3], next[3];
-        earth_axis(ucoef, K, pred);
+        earth_axis(sa, K, pred);
         for (int i = 0; i < 3; i++) next[i] = K[i] + (k0[i] - pred[i]);
         if (!normalize_checked(next)) return;
         double change = 0.0;
@@ -134,10 +147,14 @@ Dop853Status second_approximation_init(SecondApproximation *sa, const DriftEstim
     sa->coef[3] = p->m22;
     sa->coef[4] = sin(p->latitude);
     sa->coef[5] = cos(p->latitude);
-    ng_avg2_u_coefficients(sa->coef, sa->ucoef);
+    sa->harmonics = drift_estimate_has_harmonics(p);
+    if (sa->harmonics)
+        harmonic_second_init(&sa->hs, p);
+    else
+        ng_avg2_u_coefficients(sa->coef, sa->ucoef);
     double k0[3];
     axis_from_angles(p->rho0, p->sigma0, k0);
-    invert_initial(sa->ucoef, k0, sa->K0);
+    invert_initial(sa, k0, sa->K0);
     const double mu0 = sa->K0[2], nu0 = hypot(sa->K0[0], sa->K0[1]);
     sa->sigma_bar0 = nu0 > 0.0 ? atan2(sa->K0[1], sa->K0[0]) : p->sigma0;
     sa->sigma_last = p->sigma0;
@@ -148,6 +165,9 @@ Dop853Status second_approximation_init(SecondApproximation *sa, const DriftEstim
         return DOP853_OK;
     }
     const double y0[2] = {asinh(ratio), 0.0};
+    if (sa->harmonics)
+        return dop853_init(&sa->averaged, 2, 0.0, y0, tolerance, tolerance, SA_MAX_STEP, harmonic_averaged_rhs,
+                           &sa->hs);
     return dop853_init(&sa->averaged, 2, 0.0, y0, tolerance, tolerance, SA_MAX_STEP, averaged_rhs, sa->coef);
 }
 
@@ -160,14 +180,16 @@ Dop853Status second_approximation_axis(SecondApproximation *sa, double tau, doub
         theta = 0.0;
     } else {
         Dop853 *ode = &sa->averaged;
+        Dop853Rhs rhs = sa->harmonics ? harmonic_averaged_rhs : averaged_rhs;
+        const void *ctx = sa->harmonics ? (const void *)&sa->hs : (const void *)sa->coef;
         if (tau - ode->t > (double)SA_MAX_STEPS_PER_CALL * SA_MAX_STEP) return DOP853_TOO_MANY_STEPS;
         for (long steps = 0; ode->t < tau; steps++) {
             if (steps >= SA_MAX_STEPS_PER_CALL) return DOP853_TOO_MANY_STEPS;
-            const Dop853Status status = dop853_step(ode, averaged_rhs, sa->coef);
+            const Dop853Status status = dop853_step(ode, rhs, ctx);
             if (status != DOP853_OK) return status;
         }
         double y[2];
-        if (tau < ode->t) dop853_prepare_dense(ode, averaged_rhs, sa->coef); /* lazy */
+        if (tau < ode->t) dop853_prepare_dense(ode, rhs, ctx); /* lazy */
         dop853_dense(ode, tau, y);
         mu = tanh(y[0]);
         nu = 1.0 / cosh(y[0]); /* 0 beyond |z| ~ 710: the pole */
@@ -178,7 +200,7 @@ Dop853Status second_approximation_axis(SecondApproximation *sa, double tau, doub
     }
     const double Kt[3] = {nu * cos(theta), nu * sin(theta), mu};
     double v[3];
-    earth_axis(sa->ucoef, Kt, v);
+    earth_axis(sa, Kt, v);
     const double ct = cos(tau), st = sin(tau);
     k[0] = ct * v[0] - st * v[1];
     k[1] = st * v[0] + ct * v[1];

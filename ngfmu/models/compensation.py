@@ -74,6 +74,7 @@ _Z_MAX = 300.0
 #: number of samples per period of the spectral (FFT) averaging; exact for the harmonics
 #: <= 4 that occur at second order (aliasing-free for harmonics < _N_SPECTRAL / 2).
 _N_SPECTRAL = 16
+_N_SPECTRAL_HARMONICS = 32
 
 
 class ParametersLike(Protocol):
@@ -578,7 +579,12 @@ def second_order_rates(p: ParametersLike, k3: npt.ArrayLike) -> tuple[_FloatArra
                    + m22^2 (1 + 3 s^2)/2 + m12^2 (3 mu^2 - 1 + 9 s^2 - 51 mu^2 s^2)/4]
 
     s = sin(phi), c = cos(phi). Both per unit tau (Omega in rad per unit tau).
+    With higher harmonics: from the spectral A1 + A2 at K = (nu, 0, mu) (Omega = A_y/nu,
+    W = A_z/nu^2) on 16 Chebyshev nodes of mu, interpolated (exact: polynomials of degree
+    < 16).
     """
+    if harmonics.has_harmonics(p):
+        return _harmonic_rates(p, k3)
     m11, m12, m21, m22, s, c = _param_tuple(p)
     mu = np.asarray(k3, dtype=float)
     c2 = c * c
@@ -592,14 +598,36 @@ def second_order_rates(p: ParametersLike, k3: npt.ArrayLike) -> tuple[_FloatArra
     return omega, w
 
 
+def _harmonic_rates(p: ParametersLike, k3: npt.ArrayLike) -> tuple[_FloatArray, _FloatArray]:
+    omega, w = _harmonic_rate_polynomials(p)
+    mu = np.asarray(k3, dtype=float)
+    return omega(mu), w(mu)
+
+
+def _harmonic_rate_polynomials(p: ParametersLike) -> tuple[np.polynomial.Chebyshev,
+                                                           np.polynomial.Chebyshev]:
+    n = 16
+    nodes = np.cos(np.pi * (np.arange(n) + 0.5) / n)
+    nu = np.sqrt(1 - nodes * nodes)
+    a1, a2 = averaged_field(p, np.column_stack([nu, np.zeros(n), nodes]))
+    total = a1 + a2
+    omega = np.polynomial.Chebyshev.fit(nodes, total[:, 1] / nu, n - 1, domain=[-1, 1])
+    w = np.polynomial.Chebyshev.fit(nodes, total[:, 2] / (nu * nu), n - 1, domain=[-1, 1])
+    return omega, w
+
+
 def torque(p: ParametersLike, k: npt.ArrayLike, tau: npt.ArrayLike) -> _FloatArray:
     """m(k, tau) = (m11 - 2 m12 c)(up x k) + (m21 - 2 m22 c)(up - k c), c = k.up
-    (model.md section 2; dimensionless, dk/dtau = m). Broadcasts k (..., 3) with tau (...)."""
+    (model.md section 2; dimensionless, dk/dtau = m). Broadcasts k (..., 3) with tau (...).
+    With higher harmonics the factors are A(c), B(c) of harmonics.md."""
     m11, m12, m21, m22, s, c = _param_tuple(p)
     k = np.asarray(k, dtype=float)
     tau = np.asarray(tau, dtype=float)
     up = np.stack(np.broadcast_arrays(c * np.cos(tau), c * np.sin(tau), s + 0 * tau), axis=-1)
     cg = np.sum(k * up, axis=-1)[..., None]
+    if harmonics.has_harmonics(p):
+        a, b, _, _ = harmonics.factors(*harmonics.coefficients(p), cg)
+        return a * np.cross(up, k) + b * (up - k * cg)
     return (m11 - 2 * m12 * cg) * np.cross(up, k) + (m21 - 2 * m22 * cg) * (up - k * cg)
 
 
@@ -613,6 +641,10 @@ def torque_jacobian_apply(p: ParametersLike, k: npt.ArrayLike, tau: npt.ArrayLik
     up = np.stack(np.broadcast_arrays(c * np.cos(tau), c * np.sin(tau), s + 0 * tau), axis=-1)
     cg = np.sum(k * up, axis=-1)[..., None]
     uv = np.sum(up * v, axis=-1)[..., None]
+    if harmonics.has_harmonics(p):
+        a, b, da, db = harmonics.factors(*harmonics.coefficients(p), cg)
+        return (da * uv * np.cross(up, k) + a * np.cross(up, v)
+                + db * uv * (up - k * cg) + b * (-v * cg - k * uv))
     return (-2 * m12 * uv * np.cross(up, k) + (m11 - 2 * m12 * cg) * np.cross(up, v)
             - 2 * m22 * uv * (up - k * cg) + (m21 - 2 * m22 * cg) * (-v * cg - k * uv))
 
@@ -626,7 +658,8 @@ def _spectral(p: ParametersLike, k: _FloatArray) -> dict[str, np.ndarray]:
     ``c1`` of m and ``c2`` of the second-order integrand Dm U1 - DU1 A1 (shape (n, N, 3),
     numpy FFT order, normalised by N) and the averages A1, A2 (shape (n, 3)).
     """
-    n_s = _N_SPECTRAL
+    # with harmonics up to 6 the second-order integrand has degree 12 in tau
+    n_s = _N_SPECTRAL_HARMONICS if harmonics.has_harmonics(p) else _N_SPECTRAL
     s = 2.0 * np.pi * np.arange(n_s) / n_s
     kk = np.repeat(k[:, None, :], n_s, axis=1)
     ss = np.broadcast_to(s, kk.shape[:2])
@@ -717,14 +750,23 @@ def _integrate_averaged(p: ParametersLike, mu0: float, nu0: float, tau: _FloatAr
     """Integrate the averaged equations in z = atanh(mu): z' = W(tanh z), psi' = Omega(tanh z)
     with DOP853 (tau of any sign). nu = 1/cosh z keeps its relative accuracy however close
     the axis comes to a pole, also when it leaves a repelling one from nu ~ 1e-17."""
+    if harmonics.has_harmonics(p):
+        om_poly, w_poly = _harmonic_rate_polynomials(p)
+
+        def rates(k3: float) -> tuple[float, float]:
+            return float(om_poly(k3)), float(w_poly(k3))
+    else:
+        def rates(k3: float) -> tuple[float, float]:
+            om_, w_ = second_order_rates(p, k3)
+            return float(om_), float(w_)
     if nu0 == 0.0:  # on a pole the averaged axis stays there and turns about it
-        om, _ = second_order_rates(p, np.sign(mu0))
+        om, _ = rates(float(np.sign(mu0)))
         return np.full_like(tau, np.sign(mu0)), np.zeros_like(tau), float(om) * tau
     z0 = math.asinh(mu0 / nu0)
 
     def rhs(_t: float, y: _FloatArray) -> _FloatArray:
-        om, w = second_order_rates(p, math.tanh(y[0]))
-        return np.array([float(w), float(om)])
+        om, w = rates(math.tanh(y[0]))
+        return np.array([w, om])
 
     z = np.empty_like(tau)
     psi = np.empty_like(tau)

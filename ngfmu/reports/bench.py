@@ -126,7 +126,8 @@ def compensator_costs(repeats: int = 5) -> list[dict[str, float]]:
     """C cost per output time of each compensator method (hourly outputs, 30 days)."""
     output = _run_c_benchmark(
         NGCOMPENSATOR, "bench_compensator", [str(repeats)],
-        ["first_approximation.c", "harmonic_first.c", "harmonic_terms.c", "second_approximation.c",
+        ["first_approximation.c", "harmonic_first.c", "harmonic_terms.c", "harmonic_second.c",
+         "second_approximation.c",
          "second_order_terms.c", "dop853.c",
          "drift_field.c", "drift_propagator.c"])
     return _key_values(output, "method=")

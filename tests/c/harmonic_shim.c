@@ -16,6 +16,26 @@
 
 int hs_width(void);
 void hs_batch(int n, const double *points, double *out);
+int hs_second(const double *point, int n, const double *tau, double *k);
+
+/* Method 3 at the non-decreasing times tau[0..n-1] for point (its first 15 doubles); k holds
+ * 3 n doubles. Returns 0, or the Dop853Status of the first failure. */
+int hs_second(const double *pt, int n, const double *tau, double *k) {
+    DriftEstimate p = {pt[0], pt[1], pt[6], pt[7], pt[12], pt[13], pt[14], {0}, {0}};
+    for (int j = 0; j < 4; j++) {
+        p.m1h[j] = pt[2 + j];
+        p.m2h[j] = pt[8 + j];
+    }
+    SecondApproximation sa;
+    Dop853Status status = second_approximation_init(&sa, &p, 1e-12);
+    if (status != DOP853_OK) return (int)status;
+    for (int i = 0; i < n; i++) {
+        double sigma;
+        status = second_approximation_axis(&sa, tau[i], k + 3 * i, &sigma);
+        if (status != DOP853_OK) return (int)status;
+    }
+    return 0;
+}
 
 int hs_width(void) { return HS_WIDTH; }
 
