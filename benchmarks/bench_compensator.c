@@ -7,14 +7,15 @@
  *   3  second_approximation_axis          (second-order averaging, DOP853 on the averaged equation)
  *   4  drift_propagator_sample            (DOP853 on the full model)
  * at the default parameters of ngfmu/bench.py (all m = 0.01, latitude 45 deg, rho0 = 50 deg)
- * and the integrator tolerance TOL (default 1e-12, the FMUs' default) for 3 and 4.
+ * and the integrator tolerance TOL (default 1e-12, the FMUs' default) for 3 and 4; with
+ * HARMONICS = 1 the same with six harmonics (harmonics.md), m_ij = +-0.01/j, mixed signs.
  *
  * Build and run from the repository root:
  *   cc -std=c99 -O2 -I fmu_src/core benchmarks/bench_compensator.c \
  *      fmu_src/core/first_approximation.c fmu_src/core/second_approximation.c \
  *      fmu_src/core/second_order_terms.c fmu_src/core/dop853.c fmu_src/core/drift_field.c \
  *      fmu_src/core/drift_propagator.c -lm -o /tmp/bench_compensator
- *   /tmp/bench_compensator [REPEATS [TOL]]
+ *   /tmp/bench_compensator [REPEATS [TOL [HARMONICS]]]
  * One line per method:
  *   method=<m> ns_per_output=<mean ns per call> init_us=<us per init> outputs=720 max_angle_to_4=<rad>
  * (max_angle_to_4: the largest great-circle angle to method 4 over the outputs, a sanity
@@ -40,8 +41,12 @@ static double now_ns(void) {
 }
 
 static const DriftEstimate CASE = {0.01, 0.01, 0.01, 0.01, 0.7853981633974483, 0.8726646259971648, 0.0, {0}, {0}};
+static const DriftEstimate CASE_HARMONICS = {0.01,       -0.005, -0.01, 0.005, 0.7853981633974483, 0.8726646259971648,
+                                             0.0,        {-0.01 / 3, 0.01 / 4, 0.01 / 5, -0.01 / 6},
+                                             {-0.01 / 3, -0.01 / 4, 0.01 / 5, 0.01 / 6}};
 
 typedef struct {
+    DriftEstimate p;
     FirstApproximation fa;
     SecondApproximation sa;
     DriftPropagator dp;
@@ -49,14 +54,18 @@ typedef struct {
 
 static void init_method(int method, States *s, double tol) {
     Dop853Status status = DOP853_OK;
+    const DriftEstimate *p = &s->p;
     if (method <= 2) {
-        first_approximation_init(&s->fa, &CASE);
+        first_approximation_init(&s->fa, p);
     } else if (method == 3) {
-        status = second_approximation_init(&s->sa, &CASE, tol);
+        status = second_approximation_init(&s->sa, p, tol);
     } else {
         DriftField field;
-        drift_field_init(&field, CASE.m11, CASE.m12, CASE.m21, CASE.m22, CASE.latitude);
-        status = drift_propagator_init(&s->dp, &field, CASE.rho0, CASE.sigma0, tol);
+        double m1[6], m2[6];
+        drift_estimate_harmonics(p, m1, m2);
+        drift_field_init(&field, p->m11, p->m12, p->m21, p->m22, p->latitude);
+        drift_field_set_harmonics(&field, m1, m2);
+        status = drift_propagator_init(&s->dp, &field, p->rho0, p->sigma0, tol);
     }
     if (status != DOP853_OK) {
         fprintf(stderr, "method %d: init failed: %s\n", method, dop853_status_message(status));
@@ -92,8 +101,10 @@ static void predict(int method, States *s, double tau, double k[3], double *sigm
 int main(int argc, char **argv) {
     const int repeats = argc > 1 ? atoi(argv[1]) : 5;
     const double tol = argc > 2 ? atof(argv[2]) : 1e-12;
+    const int harmonics = argc > 3 ? atoi(argv[3]) : 0;
     static double axes[5][N_OUTPUTS][3];
     static States states;
+    states.p = harmonics ? CASE_HARMONICS : CASE;
     double tau[N_OUTPUTS];
     for (int i = 0; i < N_OUTPUTS; i++) tau[i] = EARTH_RATE * 3600.0 * (double)(i + 1);
     double sink = 0.0;
@@ -125,6 +136,6 @@ int main(int argc, char **argv) {
         printf("method=%d ns_per_output=%.1f init_us=%.3f outputs=%d max_angle_to_4=%.3g\n", method, best_out,
                1e-3 * best_init, N_OUTPUTS, worst);
     }
-    printf("tolerance=%g repeats=%d sink=%.6g\n", tol, repeats, sink);
+    printf("tolerance=%g repeats=%d harmonics=%d sink=%.6g\n", tol, repeats, harmonics, sink);
     return 0;
 }

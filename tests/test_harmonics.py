@@ -178,10 +178,14 @@ def test_numpy_twin_polynomials_equal_the_sympy_ones():
 # --------------------------------------------------------------------------- C method 1
 
 
+HARMONIC_SOURCES = ("first_approximation.c", "harmonic_first.c", "harmonic_terms.c",
+                    "second_approximation.c", "second_order_terms.c", "harmonic_second.c",
+                    "dop853.c", "drift_field.c")
+
+
 @pytest.fixture(scope="module")
 def shim(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
-    sources = [str(CORE / n) for n in ("first_approximation.c", "harmonic_first.c",
-                                         "harmonic_terms.c", "drift_field.c")]
+    sources = [str(CORE / n) for n in HARMONIC_SOURCES]
     sources.append(str(ROOT / "tests" / "c" / "harmonic_shim.c"))
     path = compile_executable(CORE, sources, tmp_path_factory.mktemp("harmonics") / "libhs.so",
                               ["-O2", "-fPIC", "-shared"])
@@ -361,15 +365,8 @@ def test_sympy_improved_terms_for_two_harmonics_are_3_4():
 
 
 @pytest.fixture(scope="module")
-def shim3(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
-    sources = [str(CORE / n) for n in ("second_approximation.c", "second_order_terms.c",
-                                         "harmonic_second.c", "harmonic_first.c",
-                                         "harmonic_terms.c", "dop853.c", "drift_field.c")]
-    sources.append(str(ROOT / "tests" / "c" / "harmonic_shim.c"))
-    sources.append(str(CORE / "first_approximation.c"))
-    path = compile_executable(CORE, sources, tmp_path_factory.mktemp("harmonics3") / "libhs3.so",
-                              ["-O2", "-fPIC", "-shared"])
-    return ctypes.CDLL(str(path))
+def shim3(shim: ctypes.CDLL) -> ctypes.CDLL:
+    return shim
 
 
 def _c_second(lib: ctypes.CDLL, row: list[float], taus: np.ndarray) -> np.ndarray:

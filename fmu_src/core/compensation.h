@@ -36,8 +36,9 @@ typedef struct {
     double one_m0, one_p0; /* 1 - mu0, 1 + mu0 (from rho0, without cancellation) */
     double g_rate;    /* sigma-bar' while mu-bar stays: G(mu0), or G(mu*) after tau_cap */
     double dir;       /* sign of mu-bar' */
-    int n_roots;      /* the roots r_i of F, complex ones with both conjugates */
+    int n_roots;      /* the roots r_i of F, a complex pair as one (residues doubled: 2 Re) */
     double dist_re[HF_MAX_ROOTS], dist_im[HF_MAX_ROOTS]; /* mu0 - r_i */
+    double inv_re[HF_MAX_ROOTS], inv_im[HF_MAX_ROOTS];   /* 1/(mu0 - r_i) */
     double res_re[HF_MAX_ROOTS], res_im[HF_MAX_ROOTS];   /* residue of 1/F at r_i */
     double sres_re[HF_MAX_ROOTS], sres_im[HF_MAX_ROOTS]; /* residue of G/F at r_i */
     double anchor_root[2]; /* phase 0: the equilibrium behind mu0; phase 1: mu* */

@@ -40,6 +40,7 @@
 #define ROOT_MAX_ITER 500
 #define NEWTON_MAX_ITER 100
 #define TINY (4.0 * 2.220446049250313e-16)
+#define NOISE_TOL 1e-13 /* relative to d: the rounding floor of tau(d) is ~1e-15 */
 
 typedef struct {
     double re, im;
@@ -144,54 +145,56 @@ void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]
 
 /* ---- tau(v), sigma(v) in a phase -------------------------------------------------- */
 
-/* delta = mu - mu0 at v in phase k. */
-static double delta_of_v(const HarmonicFirst *h, int k, double v) {
-    return h->anchor_sign[k] * exp(h->v0[k]) * expm1(v - h->v0[k]);
+/* delta = mu - mu0 at d = v - v0 in phase k. */
+static double delta_of_d(const HarmonicFirst *h, int k, double d) {
+    return h->anchor_sign[k] * exp(h->v0[k]) * expm1(d);
 }
 
-/* tau(v), dtau/dv and (if sigma) sigma-bar(v) in phase k. */
-static void tau_of_v(const HarmonicFirst *h, int k, double v, double *tau, double *dtau, double *sigma) {
+/* tau, dtau/dd and sigma-bar at d = v - v0 in phase k (d, not v, is the unknown: its
+ * relative precision is that of tau, also where v0 is large, e.g. -70 near a pole). */
+static void tau_of_d(const HarmonicFirst *h, int k, double d, double *tau, double *dtau, double *sigma) {
     const int a = h->anchor[k];
-    const double delta = delta_of_v(h, k, v);
-    const double dmu_dv = h->anchor_sign[k] * exp(v);
-    double t = h->res_re[a] * (v - h->v0[k]), dt = h->res_re[a];
-    double s = h->sres_re[a] * (v - h->v0[k]);
+    const double delta = delta_of_d(h, k, d);
+    const double dmu_dv = h->anchor_sign[k] * exp(h->v0[k] + d);
+    double t = h->res_re[a] * d, dt = h->res_re[a];
+    double s = h->sres_re[a] * d;
     for (int i = 0; i < h->n_roots; i++) {
         if (i == a) continue;
-        const Cx dist = cx(h->dist_re[i], h->dist_im[i]);
-        const Cx x = cx_div(cx(delta, 0.0), dist);
-        double lr, li;
-        if (dist.im == 0.0) {
-            lr = log1p(x.re);
-            li = 0.0;
+        /* x = delta/(mu0 - r), ln(1 + x), and d ln(mu - r)/dv = dmu_dv/((mu0 - r)(1 + x)) */
+        const double xr = delta * h->inv_re[i], xi = delta * h->inv_im[i];
+        if (xi == 0.0) {
+            const double lr = log1p(xr);
+            t += h->res_re[i] * lr;
+            dt += h->res_re[i] * dmu_dv * h->inv_re[i] / (1.0 + xr);
+            s += h->sres_re[i] * lr;
         } else {
-            lr = 0.5 * log1p(x.re * (2.0 + x.re) + x.im * x.im);
-            li = atan2(x.im, 1.0 + x.re);
+            const double lr = 0.5 * log1p(xr * (2.0 + xr) + xi * xi);
+            const double li = atan2(xi, 1.0 + xr);
+            t += h->res_re[i] * lr - h->res_im[i] * li;
+            s += h->sres_re[i] * lr - h->sres_im[i] * li;
+            /* dmu_dv inv / (1 + x) */
+            const double den = (1.0 + xr) * (1.0 + xr) + xi * xi;
+            const double qr = dmu_dv * (h->inv_re[i] * (1.0 + xr) + h->inv_im[i] * xi) / den;
+            const double qi = dmu_dv * (h->inv_im[i] * (1.0 + xr) - h->inv_re[i] * xi) / den;
+            dt += h->res_re[i] * qr - h->res_im[i] * qi;
         }
-        t += h->res_re[i] * lr - h->res_im[i] * li;
-        const Cx d_log = cx_div(cx(dmu_dv, 0.0), cx(dist.re + delta, dist.im)); /* d ln(mu - r)/dv */
-        dt += h->res_re[i] * d_log.re - h->res_im[i] * d_log.im;
-        if (sigma) s += h->sres_re[i] * lr - h->sres_im[i] * li;
     }
     *tau = t;
     *dtau = dt;
-    if (sigma) {
-        double poly = 0.0;
-        for (int d = h->n_poly - 1; d >= 0; d--) poly = poly * delta + h->poly[d];
-        *sigma = h->sigma0 + s + poly * delta;
-    }
+    double poly = 0.0;
+    for (int j = h->n_poly - 1; j >= 0; j--) poly = poly * delta + h->poly[j];
+    *sigma = h->sigma0 + s + poly * delta;
 }
 
-/* v in [lo, hi] with tau(v) = tau in phase k (tau(v) monotone there), from guess. */
-static double solve_v(const HarmonicFirst *h, int k, double tau, double lo, double hi, double guess) {
-    double t_lo, t_hi, dt;
-    tau_of_v(h, k, lo, &t_lo, &dt, NULL);
-    tau_of_v(h, k, hi, &t_hi, &dt, NULL);
-    const int increasing = t_hi >= t_lo;
-    double v = guess > lo && guess < hi ? guess : 0.5 * (lo + hi);
+/* d in [lo, hi] with tau(d) = tau in phase k (tau(d) monotone there), from guess; sigma-bar
+ * at the last d evaluated (within the last step, ~1e-15 relative, of the root). */
+static double solve_d(const HarmonicFirst *h, int k, double tau, double lo, double hi, double guess,
+                      double *sigma) {
+    const int increasing = k == 0; /* phase 0 moves away from its root, phase 1 towards it */
+    double v = guess > lo && guess < hi ? guess : 0.5 * (lo + hi), step_old = HUGE_VAL;
     for (int it = 0; it < NEWTON_MAX_ITER; it++) {
-        double t;
-        tau_of_v(h, k, v, &t, &dt, NULL);
+        double t, dt;
+        tau_of_d(h, k, v, &t, &dt, sigma);
         const double res = t - tau;
         if (res == 0.0) break;
         if ((res > 0) == increasing)
@@ -203,9 +206,14 @@ static double solve_v(const HarmonicFirst *h, int k, double tau, double lo, doub
             const double vs = v - res / dt;
             if (isfinite(vs) && vs > lo && vs < hi) vn = vs;
         }
-        const double step = fabs(vn - v);
+        const double step = fabs(vn - v), scale = fabs(vn);
+        /* converged, or at the rounding floor of tau(d) (the steps stop shrinking): more
+         * iterations would only bisect the noise */
+        if (step <= TINY * scale || hi - lo <= TINY * scale ||
+            (it >= 2 && step >= 0.5 * step_old && step <= NOISE_TOL * scale))
+            break;
         v = vn;
-        if (step <= TINY * fmax(1.0, fabs(v)) || hi - lo <= TINY * fmax(1.0, fabs(v))) break;
+        step_old = step;
     }
     return v;
 }
@@ -312,11 +320,14 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     }
     for (int k = 0; k < deg; k++) {
         const int real = fabs(roots[k].im) <= 1e-10 * fmax(1.0, fabs(roots[k].re));
+        /* a conjugate pair: its two terms are conjugate, 2 Re of the one with Im r > 0 */
+        if (!real && roots[k].im < 0) continue;
+        const double weight = real ? 1.0 : 2.0;
         const Cx r = real ? cx(roots[k].re, 0.0) : roots[k];
         Cx bv, bd;
         poly_eval_cx(b, deg, r, &bv, &bd);
         const Cx fp = cx_mul(cx_sub(cx(1.0, 0.0), cx_mul(r, r)), bd);
-        const Cx res = cx_div(cx(1.0, 0.0), fp);
+        const Cx res = cx_div(cx(weight, 0.0), fp);
         Cx gv = cx(0.0, 0.0), gd;
         if (gdeg >= 0) poly_eval_cx(g, gdeg, r, &gv, &gd);
         const Cx sres = cx_mul(gv, res);
@@ -331,6 +342,11 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
         n++;
     }
     h->n_roots = n;
+    for (int i = 0; i < n; i++) {
+        const Cx inv = cx_div(cx(1.0, 0.0), cx(h->dist_re[i], h->dist_im[i]));
+        h->inv_re[i] = inv.re;
+        h->inv_im[i] = inv.im;
+    }
     /* polynomial part P of G/F, F = (1 - mu^2) b = sum f[k] mu^k, and int_mu0^mu P */
     double f[N_COEF + 2] = {0};
     for (int k = 0; k <= deg; k++) {
@@ -367,11 +383,11 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     h->anchor_sign[1] = -dir;
     h->v0[0] = log(d_behind);
     h->v0[1] = log(d_target);
-    double dt;
+    double dt, sg;
     if (h->anchor[0] >= 0 && d_behind < half_way) {
         h->v_end[0] = log(half_way);
         h->v_end[1] = log(half_way);
-        tau_of_v(h, 0, h->v_end[0], &h->tau_mid, &dt, NULL);
+        tau_of_d(h, 0, h->v_end[0] - h->v0[0], &h->tau_mid, &dt, &sg);
     } else {
         h->anchor[0] = -1;
         h->v_end[1] = h->v0[1];
@@ -379,9 +395,9 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     }
     /* tau at the start of phase 1 from phase 1's own sums: tau_mid + (its offset) */
     double t_start;
-    tau_of_v(h, 1, h->v_end[1], &t_start, &dt, NULL);
+    tau_of_d(h, 1, h->v_end[1] - h->v0[1], &t_start, &dt, &sg);
     h->phase1_offset = h->tau_mid - t_start;
-    tau_of_v(h, 1, W_MIN, &h->tau_cap, &dt, &h->sigma_cap);
+    tau_of_d(h, 1, W_MIN - h->v0[1], &h->tau_cap, &dt, &h->sigma_cap);
     h->tau_cap += h->phase1_offset;
 }
 
@@ -392,24 +408,23 @@ void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double 
         *sigma = h->sigma0 + h->g_rate * (tau > 0.0 ? tau : 0.0);
         return;
     }
-    double v, t, dt, sg, s_extra = 0.0;
+    double d, sg, s_extra = 0.0;
     int k;
     if (tau < h->tau_mid) {
         k = 0;
-        const double guess = h->v0[0] + tau / h->res_re[h->anchor[0]];
-        v = solve_v(h, 0, tau, h->v0[0], h->v_end[0], guess);
+        d = solve_d(h, 0, tau, 0.0, h->v_end[0] - h->v0[0], tau / h->res_re[h->anchor[0]], &sg);
     } else if (tau < h->tau_cap) {
         k = 1;
         const double t1 = tau - h->phase1_offset;
-        const double guess = h->v0[1] + t1 / h->res_re[h->anchor[1]];
-        v = solve_v(h, 1, t1, W_MIN, h->v_end[1], guess);
+        d = solve_d(h, 1, t1, W_MIN - h->v0[1], h->v_end[1] - h->v0[1], t1 / h->res_re[h->anchor[1]], &sg);
     } else {
+        double t, dt;
         k = 1;
-        v = W_MIN;
+        d = W_MIN - h->v0[1];
+        tau_of_d(h, k, d, &t, &dt, &sg);
         s_extra = h->g_rate * (tau - h->tau_cap);
     }
-    tau_of_v(h, k, v, &t, &dt, &sg);
-    const double delta = delta_of_v(h, k, v), ev = exp(v);
+    const double delta = delta_of_d(h, k, d), ev = exp(h->v0[k] + d);
     const double anchor = h->anchor_root[k];
     /* 1 - mu, 1 + mu */
     const double one_m = anchor == 1.0 ? ev : h->one_m0 - delta;

@@ -122,10 +122,11 @@ def fmi_overhead(repeats: int = 3) -> list[dict[str, float]]:
             for row in _key_values(output, "step_s=")]
 
 
-def compensator_costs(repeats: int = 5) -> list[dict[str, float]]:
-    """C cost per output time of each compensator method (hourly outputs, 30 days)."""
+def compensator_costs(repeats: int = 5, harmonics: bool = False) -> list[dict[str, float]]:
+    """C cost per output time of each compensator method (hourly outputs, 30 days); with
+    ``harmonics``, of the case with six harmonics (m_ij = +-0.01/j)."""
     output = _run_c_benchmark(
-        NGCOMPENSATOR, "bench_compensator", [str(repeats)],
+        NGCOMPENSATOR, "bench_compensator", [str(repeats), "1e-12", str(int(harmonics))],
         ["first_approximation.c", "harmonic_first.c", "harmonic_terms.c", "harmonic_second.c",
          "second_approximation.c",
          "second_order_terms.c", "dop853.c",
@@ -215,6 +216,13 @@ def format_table(result: dict[str, object]) -> str:
                 line += (f" {numpy_ns[method]:10.0f} "
                          f"{numpy_ns[method] / row['ns_per_output']:8.2f}")
             lines.append(line)
+    harmonic_costs = result.get("compensator_costs_harmonics")
+    if isinstance(harmonic_costs, list):
+        names = {1: "first", 2: "improved", 3: "second", 4: "numerical"}
+        lines += ["", "The same with six harmonics (m_ij = +-0.01/j, harmonics.md)",
+                  f"{'method':>10s} {'ns/output':>10s} {'init (us)':>10s}"]
+        lines += [f"{names[int(row['method'])]:>10s} {row['ns_per_output']:10.0f} "
+                  f"{row['init_us']:10.2f}" for row in harmonic_costs]
     versus = result.get("fmpy_vs_driver")
     if isinstance(versus, dict):
         lines += ["", f"NGDrift {versus['days']:g} days, outputs every "
@@ -230,6 +238,7 @@ def run(fmu: Path, json_path: Path | None = None) -> str:
     result = drift_vs_scipy(fmu)
     result["fmi_overhead"] = fmi_overhead()
     result["compensator_costs"] = compensator_costs()
+    result["compensator_costs_harmonics"] = compensator_costs(harmonics=True)
     result["compensator_numpy_costs"] = compensator_numpy_costs()
     result["fmpy_vs_driver"] = fmpy_vs_driver(fmu)
     if json_path is not None:
