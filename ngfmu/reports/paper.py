@@ -1,7 +1,8 @@
 # ruff: noqa: RUF001  (the figures and the report use Greek letters and primes on purpose)
 """Reproduce the figures and checks of Gubarenko & Kuzmenko (1995) from runs of the FMUs.
 
-:func:`reproduce` writes ``fig1.png`` ... ``fig5.png`` and ``report.md`` into a folder.
+:func:`reproduce` writes ``fig1.png`` ... ``fig5.png``, ``fig6.png`` (six harmonics, the
+paper's section 5) and ``report.md`` into a folder.
 Everything is computed by the FMUs (NGDrift: the full model; NGCompensator: the
 compensation methods), never by the Python reference:
 
@@ -77,6 +78,14 @@ FIGURES: tuple[FigureSpec, ...] = (
 FIG5_PARAMETERS = {"m11": 0.1, "m12": 0.1, "m21": 0.1, "m22": 0.1,
                    "latitude": math.radians(30.0), "rho0": math.radians(30.0), "sigma0": 0.0}
 FIG5_DAYS = 3.0
+
+#: Figure 6 (not in the paper; its section 5): a spectrum of six harmonics (harmonics.md),
+#: m_1j = +-0.05/j and m_2j = +-0.05/j with mixed signs, at the site and axis of Fig. 5.
+FIG6_SIGNS = {"m1": (1, -1, -1, 1, 1, -1), "m2": (-1, 1, -1, -1, 1, 1)}
+FIG6_PARAMETERS = {**{f"{i}{j}": FIG6_SIGNS[i][j - 1] * 0.05 / j for i in ("m1", "m2")
+                      for j in range(1, 7)},
+                   "latitude": math.radians(30.0), "rho0": math.radians(50.0), "sigma0": 0.0}
+FIG6_DAYS = 3.0
 
 #: Parameters landing in each regime of (3.1) (f1mu = m21 sin phi, f2mu = m22 (3 sin^2 phi - 1)).
 REGIME_CASES: dict[int, dict[str, float]] = {
@@ -314,6 +323,38 @@ def _figure_5(drift: FmuInstance, compensator: FmuInstance, out_dir: Path,
     return errors
 
 
+def _figure_6(drift: FmuInstance, compensator: FmuInstance, out_dir: Path,
+              ) -> dict[int, float]:
+    """Figure 6 (six harmonics); returns the max great-circle error (rad) of methods 0-4."""
+    full = _run_drift(drift, FIG6_PARAMETERS, FIG6_DAYS, FIGURE_STEP)
+    k_true = _axis(full)
+    two = {k: (v if not k.startswith("m") or int(k[2]) <= 2 else 0.0)
+           for k, v in FIG6_PARAMETERS.items()}
+    only_two = _run_drift(drift, two, FIG6_DAYS, FIGURE_STEP)
+    tracks = [_Track("full model, six harmonics (NGDrift)", k_true, full["rho"], full["sigma"]),
+              _Track("full model, m11 ... m22 only", _axis(only_two), only_two["rho"],
+                     only_two["sigma"], "-.")]
+    errors: dict[int, float] = {}
+    curves = []
+    for method in range(len(COMPENSATION_METHOD.items)):
+        r = _run_compensator(compensator, FIG6_PARAMETERS, method, FIG6_DAYS, FIGURE_STEP)
+        k_hat = _axis(r, AXIS_HAT)
+        err = great_circle_angle(k_hat, k_true)
+        errors[method] = float(np.max(err))
+        if method in METHOD_LABELS:
+            style = {1: "--", 2: "-", 3: ":"}[method]
+            tracks.append(_Track(f"{METHOD_LABELS[method]}, six harmonics", k_hat,
+                                 r["rho_hat"], r["sigma_hat"], style))
+            curves.append((METHOD_LABELS[method], np.degrees(err) * 60.0))
+    start = _sphere_point(np.array(FIG6_PARAMETERS["rho0"]), np.array(0.0))
+    title = ("Fig. 6: six harmonics, m_1j, m_2j = ±0.05/j (mixed signs), φ = 30°, ρ0 = 50°, "
+             "σ0 = 0, 3 days: full model and NGCompensator methods 1, 2, 3")
+    _plot_tracks(out_dir / "fig6.png", title, tracks, start,
+                 extra=("great-circle error vs NGDrift (arc-minutes)", full["time"] / DAY,
+                        curves))
+    return errors
+
+
 def _regimes(drift: FmuInstance, compensator: FmuInstance) -> list[dict[str, float]]:
     rows = []
     for expected, params in REGIME_CASES.items():
@@ -387,7 +428,7 @@ def _deg(x: float) -> str:
 
 
 def _report(out_dir: Path, regimes: list[dict[str, float]], equator: dict[str, float],
-            errors: dict[int, float]) -> Path:
+            errors: dict[int, float], harmonic_errors: dict[int, float] | None = None) -> Path:
     lines = [
         "# Reproduction of Gubarenko & Kuzmenko (1995) from the FMUs",
         "",
@@ -498,6 +539,29 @@ def _report(out_dir: Path, regimes: list[dict[str, float]], equator: dict[str, f
         "the table, while method 3, which has them, follows it closely.",
         "",
     ]
+    if harmonic_errors is not None:
+        signs = ", ".join(f"{i}{j} {'+' if FIG6_SIGNS[i][j - 1] > 0 else '−'}"
+                          for i in ("m1", "m2") for j in range(1, 7))
+        lines += [
+            "## Higher harmonics (the paper's section 5): Fig. 6",
+            "",
+            "The paper ends by saying that its method applies as well when the torques hold "
+            "more harmonics in γ. With six (harmonics.md: m_ij multiplies (−1)^(j+1) sin jγ), "
+            f"every m_ij = ±0.05/j (signs: {signs}), φ = 30°, ρ0 = 50°, σ0 = 0, "
+            f"{FIG6_DAYS:g} days: the full model with all six harmonics, the same with "
+            "m11 ... m22 alone (the higher harmonics' share of the drift), and the methods "
+            "of NGCompensator with the six harmonics. Right panel: error against NGDrift.",
+            "",
+            "![Fig. 6](fig6.png)",
+            "",
+            "| method | max error (deg) | max error (arcmin) |",
+            "|---|---|---|",
+        ]
+        for method, err in harmonic_errors.items():
+            name = COMPENSATION_METHOD.items[method][0]
+            lines.append(f"| {method} {name} | {math.degrees(err):.4f} | "
+                         f"{math.degrees(err) * 60:.3f} |")
+        lines.append("")
     path = out_dir / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
@@ -515,7 +579,8 @@ def reproduce(fmu_dir: str | Path, out_dir: str | Path) -> Path:
         for spec in FIGURES:
             _figure_1_to_4(drift, spec, out_dir)
         errors = _figure_5(drift, compensator, out_dir)
+        harmonic_errors = _figure_6(drift, compensator, out_dir)
         regimes = _regimes(drift, compensator)
         equator = _equator_check(drift, compensator)
-    return _report(out_dir, regimes, equator, errors)
+    return _report(out_dir, regimes, equator, errors, harmonic_errors)
 
