@@ -403,3 +403,41 @@ def test_c_second_general_form_with_two_harmonics_is_the_generated_one(shim3):
         row[2] = 1e-300
         general = _c_second(shim3, row, taus)
         assert great_circle_angle(general, generated).max() <= 1e-11
+
+
+# --------------------------------------------------------------------------- references
+
+
+@pytest.mark.parametrize("model", ["NGDrift", "NGCompensator"])
+def test_harmonic_references(fmu_dir, model):
+    """tests/references/harmonics (made by tools/make_references.py after its checks
+    against scipy and the numpy compensator) through fmpy.simulate_fmu, every column."""
+    import fmpy
+    from fmpy.util import read_csv
+
+    make_references = _load_tool("make_references")
+    folder = ROOT / "tests" / "references" / "harmonics" / model
+    reference = read_csv(folder / f"{model}_ref.csv")
+    inputs = folder / f"{model}_in.csv"
+    result = fmpy.simulate_fmu(
+        str(fmu_dir / f"{model}.fmu"), start_time=make_references.START_TIME,
+        stop_time=make_references.STOP_TIME, output_interval=make_references.STEP_SIZE,
+        relative_tolerance=make_references.REL_TOL,
+        start_values=make_references.HARMONIC_PARAMETERS,
+        input=read_csv(inputs) if inputs.exists() else None,
+        output=[n for n in reference.dtype.names if n != "time"], validate=False)
+    for name in reference.dtype.names:
+        limit = 0.0 if name == "regime" else 1e-12
+        err = np.abs(np.asarray(result[name], float) - np.asarray(reference[name], float))
+        assert err.max() <= limit, f"{model}: {name} differs by {err.max():.3g}"
+
+
+def test_paper_figure_6(fmu_dir, tmp_path):
+    from ngfmu.reports import paper
+
+    with FmuInstance(fmu_dir / "NGDrift.fmu") as drift, \
+            FmuInstance(fmu_dir / "NGCompensator.fmu") as compensator:
+        errors = paper._figure_6(drift, compensator, tmp_path)
+    assert (tmp_path / "fig6.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert errors[4] == 0.0
+    assert errors[3] < errors[2] < errors[1] < errors[0]

@@ -64,6 +64,11 @@ DRIFT_PARAMETERS: dict[str, float] = {
 }
 #: The compensator gets the true coefficients; its method is left at the default (3, second).
 COMPENSATOR_PARAMETERS: dict[str, float] = dict(DRIFT_PARAMETERS)
+#: The case with six harmonics (harmonics.md), written to ``harmonics/`` beside the other:
+#: the same site and axis, every higher coefficient of its own size and sign.
+HARMONIC_PARAMETERS: dict[str, float] = {
+    **DRIFT_PARAMETERS, "m13": 0.008, "m14": -0.006, "m15": 0.004, "m16": -0.003,
+    "m23": -0.007, "m24": 0.005, "m25": 0.0035, "m26": -0.002}
 INPUTS = ("k_meas_x", "k_meas_y", "k_meas_z")
 
 LIMIT_INDEPENDENT = 1e-9
@@ -110,9 +115,9 @@ def _wrap(x: np.ndarray) -> np.ndarray:
     return (x + math.pi) % (2 * math.pi) - math.pi
 
 
-def check_drift(result: np.ndarray) -> list[str]:
+def check_drift(result: np.ndarray, parameters: dict[str, float] = DRIFT_PARAMETERS) -> list[str]:
     """Problems of the NGDrift run against scipy (empty: all good)."""
-    p = DriftParameters(**DRIFT_PARAMETERS)
+    p = DriftParameters(**parameters)
     k_ref = simulate_vector(p, result["time"], rtol=1e-13, atol=1e-15)
     k_ref /= np.linalg.norm(k_ref, axis=1, keepdims=True)
     k = _axis(result, ("k_x", "k_y", "k_z"))
@@ -126,14 +131,15 @@ def check_drift(result: np.ndarray) -> list[str]:
     return _compare("NGDrift", expected, LIMIT_INDEPENDENT)
 
 
-def check_compensator(result: np.ndarray, inputs: np.ndarray) -> list[str]:
+def check_compensator(result: np.ndarray, inputs: np.ndarray,
+                      parameters: dict[str, float] = COMPENSATOR_PARAMETERS) -> list[str]:
     """Problems of the NGCompensator run (method 3) against ngfmu.models.compensation."""
-    p = compensation.CompensatorParameters(**COMPENSATOR_PARAMETERS)
+    p = DriftParameters(**parameters)
     spec = MODELS["NGCompensator"]
     problems = []
     if spec.variable("method").start != 3:
         problems.append(f"the default method is {spec.variable('method').start}, not 3")
-    tau = DriftParameters(**DRIFT_PARAMETERS).earth_rate * result["time"]
+    tau = p.earth_rate * result["time"]
     k_ref = compensation.second_order_approximation(p, tau).axis
     k_hat = _axis(result, ("k_hat_x", "k_hat_y", "k_hat_z"))
     measured = _axis(inputs, INPUTS)
@@ -229,34 +235,61 @@ angle(k_meas(t_(i+1)), k_hat(t_(i+1))) (the FMU updates the residual on fmi2SetR
 """
 
 
+def harmonics_readme_text() -> str:
+    """README.md of the references with six harmonics."""
+    rows = "\n".join(f"| `{n}` | {v!r} |" for n, v in HARMONIC_PARAMETERS.items())
+    return f"""# Regression references with six harmonics (harmonics.md)
+
+Made and checked by `python tools/make_references.py` exactly as the references one folder
+up (same settings, same checks against the scipy reference and
+`ngfmu.models.compensation`), for this case; checked by `tests/test_harmonics.py`.
+
+| parameter | value |
+|---|---|
+{rows}
+"""
+
+
+def make_case(fmu_dir: Path, parameters: dict[str, float], prefix: str,
+              readme: str) -> dict[str, str] | None:
+    """The files of one case (None: a check failed, reported on stderr)."""
+    drift = simulate(fmu_dir / "NGDrift.fmu", parameters)
+    inputs = np.empty(len(drift), dtype=[("time", float)] + [(n, float) for n in INPUTS])
+    inputs["time"] = drift["time"]
+    for name, source in zip(INPUTS, ("k_x", "k_y", "k_z"), strict=True):
+        inputs[name] = drift[source]
+    comp = simulate(fmu_dir / "NGCompensator.fmu", parameters, inputs)
+
+    print(f"checking {prefix or 'the case'} against the independent computations:")
+    problems = check_drift(drift, parameters) + check_compensator(comp, inputs, parameters)
+    if problems:
+        print("REFUSING to write the references:", *problems, sep="\n  ", file=sys.stderr)
+        return None
+    return {
+        f"{prefix}NGDrift/NGDrift_ref.csv": csv_text(drift, ["time", *outputs("NGDrift")]),
+        f"{prefix}NGDrift/NGDrift_ref.opt": opt_text(),
+        f"{prefix}NGCompensator/NGCompensator_ref.csv": csv_text(
+            comp, ["time", *outputs("NGCompensator")]),
+        f"{prefix}NGCompensator/NGCompensator_ref.opt": opt_text(),
+        f"{prefix}NGCompensator/NGCompensator_in.csv": csv_text(inputs, ["time", *INPUTS]),
+        f"{prefix}README.md": readme,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fmu-dir", type=Path, default=ROOT / "dist")
     parser.add_argument("--out", type=Path, default=ROOT / "tests" / "references")
     args = parser.parse_args(argv)
 
-    drift = simulate(args.fmu_dir / "NGDrift.fmu", DRIFT_PARAMETERS)
-    inputs = np.empty(len(drift), dtype=[("time", float)] + [(n, float) for n in INPUTS])
-    inputs["time"] = drift["time"]
-    for name, source in zip(INPUTS, ("k_x", "k_y", "k_z"), strict=True):
-        inputs[name] = drift[source]
-    comp = simulate(args.fmu_dir / "NGCompensator.fmu", COMPENSATOR_PARAMETERS, inputs)
-
-    print("checking against the independent computations:")
-    problems = check_drift(drift) + check_compensator(comp, inputs)
-    if problems:
-        print("REFUSING to write the references:", *problems, sep="\n  ", file=sys.stderr)
-        return 1
-
-    files = {
-        "NGDrift/NGDrift_ref.csv": csv_text(drift, ["time", *outputs("NGDrift")]),
-        "NGDrift/NGDrift_ref.opt": opt_text(),
-        "NGCompensator/NGCompensator_ref.csv": csv_text(comp,
-                                                        ["time", *outputs("NGCompensator")]),
-        "NGCompensator/NGCompensator_ref.opt": opt_text(),
-        "NGCompensator/NGCompensator_in.csv": csv_text(inputs, ["time", *INPUTS]),
-        "README.md": readme_text(),
-    }
+    files: dict[str, str] = {}
+    for parameters, prefix, readme in (
+            (DRIFT_PARAMETERS, "", readme_text()),
+            (HARMONIC_PARAMETERS, "harmonics/", harmonics_readme_text())):
+        case = make_case(args.fmu_dir, parameters, prefix, readme)
+        if case is None:
+            return 1
+        files.update(case)
     for name, text in files.items():
         path = args.out / name
         path.parent.mkdir(parents=True, exist_ok=True)
