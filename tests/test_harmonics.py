@@ -441,3 +441,53 @@ def test_paper_figure_6(fmu_dir, tmp_path):
     assert (tmp_path / "fig6.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert errors[4] == 0.0
     assert errors[3] < errors[2] < errors[1] < errors[0]
+
+
+# --------------------------------------------------------------------------- sympy, method 3
+
+
+def test_sympy_second_order_terms_with_general_a_b_reduce_to_todays():
+    """The vector averaging with A, B as Chebyshev sums, for two harmonics, gives the
+    U~1, U~2 of tools/derive_averaging.py (from which second_order_terms.c is generated),
+    symbol for symbol."""
+    dh = _load_tool("derive_harmonics")
+    da = _load_tool("derive_averaging")
+    general = dh.vector_earth_frame(2)
+    today = da.earth_frame()
+    for name in ("U1", "U2"):
+        for got, want in zip(general[name], today[name], strict=True):
+            assert sp.expand(got - want) == 0
+
+
+def _c_earth_terms(lib: ctypes.CDLL, row: list[float], kt: np.ndarray) -> np.ndarray:
+    pt = np.ascontiguousarray(row[:15], dtype=float)
+    k = np.ascontiguousarray(kt, dtype=float)
+    out = np.empty_like(k)
+    ptr = ctypes.POINTER(ctypes.c_double)
+    lib.hs_earth_terms(pt.ctypes.data_as(ptr), len(k), k.ctypes.data_as(ptr),
+                       out.ctypes.data_as(ptr))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not __import__("os").environ.get("NGFMU_SLOW"),
+                    reason="about a minute of sympy: set NGFMU_SLOW=1")
+def test_sympy_second_order_terms_with_a_third_harmonic_equal_the_c_fit(shim):
+    """sympy's U~1 + U~2 with three harmonics (independent of the C's DFT and fit)."""
+    dh = _load_tool("derive_harmonics")
+    da = _load_tool("derive_averaging")
+    terms = dh.vector_earth_frame(3)
+    rng = np.random.default_rng(13)
+    values = dict(m11=0.02, m12=-0.01, m13=0.015, m21=-0.012, m22=0.008, m23=-0.011)
+    lat = 0.6
+    p = DriftParameters(**values, latitude=lat)
+    subs = {dh.M1[0]: values["m11"], dh.M1[1]: values["m12"], dh.M1[2]: values["m13"],
+            dh.M2[0]: values["m21"], dh.M2[1]: values["m22"], dh.M2[2]: values["m23"],
+            da.S: math.sin(lat), da.C: math.cos(lat)}
+    kt = rng.normal(size=(6, 3))
+    kt /= np.linalg.norm(kt, axis=1, keepdims=True)
+    c = _c_earth_terms(shim, _row(p, 0.0), kt)
+    for point, got in zip(kt, c, strict=True):
+        at = {**subs, da.X: point[0], da.Y: point[1], da.ZR: point[2]}
+        want = [float((terms["U1"][i] + terms["U2"][i]).subs(at)) for i in range(3)]
+        assert np.abs(got - want).max() <= 1e-13

@@ -202,6 +202,59 @@ def emit_c_periodic(prefix: str = "ng_harm_") -> str:
     return "\n".join(lines)
 
 
+def _derive_averaging():
+    """tools/derive_averaging.py (the two-harmonic derivation), shared if loaded."""
+    import importlib.util
+    from pathlib import Path
+
+    name = "derive_averaging"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+    if spec is None or spec.loader is None:
+        raise ImportError("cannot load tools/derive_averaging.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@functools.cache
+def vector_earth_frame(n: int) -> dict[str, tuple[sp.Expr, sp.Expr, sp.Expr]]:
+    """U~1, U~2 of the second-order vector averaging (derive_averaging's construction:
+    zero-mean, K' = <m> + <Dm U1>, U(K, tau) = R3(tau) U~(R3(-tau) K)) for the torque
+    A(c)(up x k) + B(c)(up - c k) with n harmonics; real polynomials in the Earth-frame
+    axis (X, Y, Z), reduced on the unit sphere. Cost grows fast with n (n = 3: ~1 min)."""
+    da = _derive_averaging()
+    x, y = (da.W_ + da.WB) / 2, (da.W_ - da.WB) / (2 * sp.I)
+    k = sp.Matrix([x, y, da.Z])
+    up = sp.Matrix([da.C * (da.T + 1 / da.T) / 2, da.C * (da.T - 1 / da.T) / (2 * sp.I), da.S])
+    c = k.dot(up)
+    a = factor_a(c, M1[:n]).subs({S: da.S, C: da.C})
+    b = factor_b(c, M2[:n]).subs({S: da.S, C: da.C})
+    m = a * up.cross(k) + b * (up - k * c)
+    torque = tuple(da._vsplit(cp) for cp in (m[0] + sp.I * m[1], m[0] - sp.I * m[1], m[2]))
+    a1 = da._vmean(torque)
+    u1 = da._vint(torque)
+    u2 = da._vint(da._vsub(da._vapply(torque, u1), da._vapply(u1, a1)))
+    out = {}
+    for name, field in (("U1", u1), ("U2", u2)):
+        comps = []
+        for idx, shift in ((0, 1), (1, -1), (2, 0)):
+            e = da._vexpr(field[idx])
+            e = sp.expand(e.subs({da.W_: da.T * da.W_, da.WB: da.WB / da.T}, simultaneous=True)
+                          / da.T**shift)
+            if e.has(da.T):
+                raise ValueError(f"{name}: not equivariant")
+            comps.append(da._sphere_reduce(e))
+        uw, uwb, uz = comps
+        real = {da.W_: da.X + sp.I * da.Y, da.WB: da.X - sp.I * da.Y, da.Z: da.ZR}
+        out[name] = (sp.expand(((uw + uwb) / 2).subs(real, simultaneous=True)),
+                     sp.expand(((uw - uwb) / (2 * sp.I)).subs(real, simultaneous=True)),
+                     sp.expand(uz.subs(real, simultaneous=True)))
+    return out
+
+
 def emit_c_first(prefix: str = "ng_harm_") -> str:
     """C99 source of ``void <prefix>averaged(const double m1[6], const double m2[6],
     double s, double b[6], double g[6])``: the coefficients of mu^0 ... mu^5 of b(mu) and
