@@ -491,3 +491,47 @@ def test_sympy_second_order_terms_with_a_third_harmonic_equal_the_c_fit(shim):
         at = {**subs, da.X: point[0], da.Y: point[1], da.ZR: point[2]}
         want = [float((terms["U1"][i] + terms["U2"][i]).subs(at)) for i in range(3)]
         assert np.abs(got - want).max() <= 1e-13
+
+
+# --------------------------------------------------------------------------- Monte Carlo
+
+
+def test_monte_carlo_samples_the_harmonics_and_runs_them(fmu_dir):
+    from dataclasses import replace
+
+    from ngfmu.run import montecarlo as mc
+    from ngfmu.run.scenario import ALL_COEFFICIENTS, COEFFICIENTS
+    from ngfmu.run.system import run_driver
+
+    base = {"gyro": {"m11": 0.01, "m12": -0.008, "m21": 0.006, "m22": 0.004},
+            "run": {"days": 1.0, "step_s": 3600.0, "engine": "driver"}}
+    config = mc.MonteCarloConfig(seed=5, m_sigma=1e-3, calibration_sigma=1e-4,
+                                 sigma0_uniform=True)
+    two = mc.sample_inputs(scenario_from_dict(base), config, 0, 3)
+    assert two["m_true"].shape == (3, 4)
+    scenario = scenario_from_dict({**base, "gyro": {**base["gyro"], "m13": 0.005, "m26": -0.002},
+                                   "compensator": {"m13": 0.0052}})
+    inputs = mc.sample_inputs(scenario, config, 0, 3)
+    assert inputs["m_true"].shape == (3, 12)
+    # the two-harmonic draws are those of the two-harmonic study
+    np.testing.assert_array_equal(inputs["m_true"][:, :4], two["m_true"])
+    np.testing.assert_array_equal(inputs["sigma0_deg"], two["sigma0_deg"])
+    assert np.all(inputs["m_true"][:, ALL_COEFFICIENTS.index("m14")] != 0.0)
+    assert abs(inputs["m_true"][:, ALL_COEFFICIENTS.index("m13")] - 0.005).max() < 5e-3
+    runner = mc.BatchRunner(fmu_dir / "NGDrift.fmu", fmu_dir / "NGCompensator.fmu")
+    try:
+        residual = runner.run(inputs["m_true"], inputs["m_estimate"], scenario.method_value,
+                              np.radians(inputs["latitude_deg"]), np.radians(inputs["rho0_deg"]),
+                              np.radians(inputs["sigma0_deg"]), step=scenario.step_s,
+                              n_steps=scenario.n_steps)
+    finally:
+        runner.close()
+    for j in range(3):
+        sample = replace(scenario,
+                         gyro=dict(zip(ALL_COEFFICIENTS, inputs["m_true"][j], strict=True)),
+                         compensator=dict(zip(ALL_COEFFICIENTS, inputs["m_estimate"][j],
+                                              strict=True)),
+                         sigma0_deg=float(inputs["sigma0_deg"][j]))
+        reference = run_driver(sample, fmu_dir)["residual"]
+        np.testing.assert_allclose(residual[j], reference, rtol=0, atol=1e-12)
+    assert COEFFICIENTS == ALL_COEFFICIENTS[:4]

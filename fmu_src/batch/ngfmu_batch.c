@@ -36,12 +36,17 @@
 
 #define NGB_MESSAGE_SIZE 1024
 
+/* Drift coefficients per run: m11 m12 m21 m22 m13 ... m16 m23 ... m26
+ * (ngfmu.run.scenario.ALL_COEFFICIENTS), then latitude, rho0, sigma0. */
+#define NGB_N_COEF 12
+#define NGB_N_PAR (NGB_N_COEF + 3)
+
 /* The value references the caller passes, in this order (ngb_open's vrs array). */
 enum {
-    VR_D_M11, VR_D_M12, VR_D_M21, VR_D_M22, VR_D_LATITUDE, VR_D_RHO0, VR_D_SIGMA0,
-    VR_D_KX, VR_D_KY, VR_D_KZ,
-    VR_C_M11, VR_C_M12, VR_C_M21, VR_C_M22, VR_C_LATITUDE, VR_C_RHO0, VR_C_SIGMA0,
-    VR_C_METHOD,
+    VR_D_PAR, /* NGB_N_PAR of them */
+    VR_D_KX = VR_D_PAR + NGB_N_PAR, VR_D_KY, VR_D_KZ,
+    VR_C_PAR, /* NGB_N_PAR of them */
+    VR_C_METHOD = VR_C_PAR + NGB_N_PAR,
     VR_C_KMX, VR_C_KMY, VR_C_KMZ,
     VR_C_KHX, VR_C_KHY, VR_C_KHZ,
     NGB_N_VRS
@@ -265,31 +270,26 @@ int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const double *m_e
         return 1;
     }
     const fmi2ValueReference *vr = handle->vr;
-    const fmi2ValueReference plant_par[7] = {vr[VR_D_M11], vr[VR_D_M12], vr[VR_D_M21],
-                                             vr[VR_D_M22], vr[VR_D_LATITUDE], vr[VR_D_RHO0],
-                                             vr[VR_D_SIGMA0]};
-    const fmi2ValueReference comp_par[7] = {vr[VR_C_M11], vr[VR_C_M12], vr[VR_C_M21],
-                                            vr[VR_C_M22], vr[VR_C_LATITUDE], vr[VR_C_RHO0],
-                                            vr[VR_C_SIGMA0]};
+    const fmi2ValueReference *plant_par = &vr[VR_D_PAR], *comp_par = &vr[VR_C_PAR];
     const fmi2ValueReference *axis = &vr[VR_D_KX], *meas = &vr[VR_C_KMX], *hat = &vr[VR_C_KHX];
     const size_t n_out = n_steps / output_every + 1;
     const double stop_time = (double)n_steps * h;
     Model *plant = &handle->plant, *comp = &handle->comp;
 
     for (size_t s = 0; s < n; s++) {
-        double values[7], k[3], k_hat[3];
+        double values[NGB_N_PAR], k[3], k_hat[3];
         double *row = residual + s * n_out;
         fmi2Integer method_value = method[s];
         if (prepare(plant, s, message, message_size) || prepare(comp, s, message, message_size))
             return 2;
-        values[4] = latitude[s];
-        values[5] = rho0[s];
-        values[6] = sigma0[s];
-        memcpy(values, m_true + 4 * s, 4 * sizeof *values);
-        CHECK(plant, plant->fmi.SetReal(plant->component, plant_par, 7, values),
+        values[NGB_N_COEF] = latitude[s];
+        values[NGB_N_COEF + 1] = rho0[s];
+        values[NGB_N_COEF + 2] = sigma0[s];
+        memcpy(values, m_true + NGB_N_COEF * s, NGB_N_COEF * sizeof *values);
+        CHECK(plant, plant->fmi.SetReal(plant->component, plant_par, NGB_N_PAR, values),
               "fmi2SetReal (parameters)");
-        memcpy(values, m_estimate + 4 * s, 4 * sizeof *values);
-        CHECK(comp, comp->fmi.SetReal(comp->component, comp_par, 7, values),
+        memcpy(values, m_estimate + NGB_N_COEF * s, NGB_N_COEF * sizeof *values);
+        CHECK(comp, comp->fmi.SetReal(comp->component, comp_par, NGB_N_PAR, values),
               "fmi2SetReal (parameters)");
         CHECK(comp, comp->fmi.SetInteger(comp->component, &vr[VR_C_METHOD], 1, &method_value),
               "fmi2SetInteger (method)");

@@ -16,6 +16,9 @@ Sampling of run ``i`` (0-based)::
 
     m_true     = gyro + m_sigma * z1                          (z: standard normal draws)
     m_estimate = m_true + (compensator - gyro) + calibration_sigma * z2
+
+(m11 ... m22; the higher harmonics m13 ... m26 too when the scenario sets any of them,
+with their draws after the others, so that a two-harmonic study is unchanged)
     latitude   = latitude_deg + latitude_sigma_deg * z3,   rho0 = rho0_deg + rho0_sigma_deg * z4
     sigma0     = 360 * u  if sigma0_uniform  else sigma0_deg
 
@@ -63,7 +66,9 @@ import numpy as np
 from ngfmu.fmu import build, compiler
 from ngfmu.fmu.variables import DAY, MODELS, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
 from ngfmu.run.scenario import (
+    ALL_COEFFICIENTS,
     COEFFICIENTS,
+    HARMONICS,
     Scenario,
     ScenarioError,
     read_toml,
@@ -77,6 +82,23 @@ SUMMARY_COLUMNS = (
     "latitude_deg", "rho0_deg", "sigma0_deg", "max_residual_arcsec", "final_residual_arcsec")
 _DRAWS = 11
 """Draws per run: 4 true-m, 4 calibration, latitude, rho0 normals, 1 uniform for sigma0."""
+_HARMONIC_DRAWS = 2 * len(HARMONICS)
+"""Then, in a study with higher harmonics: 8 true-m and 8 calibration normals."""
+
+
+def sampled_coefficients(scenario: Scenario) -> tuple[str, ...]:
+    """The coefficients a study samples: m11 ... m22, and the higher harmonics m13 ... m26
+    (harmonics.md) when the scenario sets any of them in [gyro] or [compensator]; otherwise
+    they stay 0 and a two-harmonic study draws what it always drew."""
+    if any(scenario.gyro.get(m, 0.0) or scenario.compensator.get(m, 0.0) for m in HARMONICS):
+        return ALL_COEFFICIENTS
+    return COEFFICIENTS
+
+
+def summary_columns(names: tuple[str, ...] = COEFFICIENTS) -> tuple[str, ...]:
+    """The columns of summary.csv for the sampled coefficients ``names``."""
+    return ("run", *(f"{m}_true" for m in names), *(f"{m}_estimate" for m in names),
+            *SUMMARY_COLUMNS[1 + 2 * len(COEFFICIENTS):])
 
 
 class MonteCarloError(RuntimeError):
@@ -150,18 +172,25 @@ def load_study(path: str | Path) -> tuple[Scenario, MonteCarloConfig]:
 
 def sample_inputs(scenario: Scenario, config: MonteCarloConfig, start: int,
                   stop: int) -> dict[str, np.ndarray]:
-    """The inputs of runs ``start .. stop - 1``: m_true, m_estimate (n, 4), degrees (n,)."""
+    """The inputs of runs ``start .. stop - 1``: m_true, m_estimate (n, 4), or (n, 12) with
+    the higher harmonics (:func:`sampled_coefficients`), degrees (n,)."""
     n = stop - start
-    draws = np.empty((n, _DRAWS + 1))
+    names = sampled_coefficients(scenario)
+    extra = _HARMONIC_DRAWS if len(names) > len(COEFFICIENTS) else 0
+    draws = np.empty((n, _DRAWS + extra))
     for j, run in enumerate(range(start, stop)):
         rng = np.random.Generator(np.random.PCG64(
             np.random.SeedSequence(config.seed, spawn_key=(run,))))
         draws[j, :_DRAWS - 1] = rng.standard_normal(_DRAWS - 1)
         draws[j, _DRAWS - 1] = rng.random()
-    gyro = np.array([scenario.gyro[m] for m in COEFFICIENTS])
-    bias = np.array([scenario.compensator[m] for m in COEFFICIENTS]) - gyro
-    m_true = np.clip(gyro + config.m_sigma * draws[:, 0:4], -1.0, 1.0)
-    m_estimate = np.clip(m_true + bias + config.calibration_sigma * draws[:, 4:8], -1.0, 1.0)
+        draws[j, _DRAWS:] = rng.standard_normal(extra)
+    gyro = np.array([scenario.gyro[m] for m in names])
+    bias = np.array([scenario.compensator[m] for m in names]) - gyro
+    h = len(names) - len(COEFFICIENTS)
+    z_true = np.hstack([draws[:, 0:4], draws[:, _DRAWS:_DRAWS + h]])
+    z_cal = np.hstack([draws[:, 4:8], draws[:, _DRAWS + h:_DRAWS + 2 * h]])
+    m_true = np.clip(gyro + config.m_sigma * z_true, -1.0, 1.0)
+    m_estimate = np.clip(m_true + bias + config.calibration_sigma * z_cal, -1.0, 1.0)
     latitude = np.clip(scenario.latitude_deg + config.latitude_sigma_deg * draws[:, 8], -90, 90)
     rho0 = np.clip(scenario.rho0_deg + config.rho0_sigma_deg * draws[:, 9], 0.0, 180.0)
     sigma0 = (360.0 * draws[:, 10] if config.sigma0_uniform
@@ -231,11 +260,21 @@ def _extract_binary(fmu: Path) -> tuple[Path, str]:
 
 
 def _value_references() -> list[int]:
-    names = (*COEFFICIENTS, "latitude", "rho0", "sigma0")
+    names = (*ALL_COEFFICIENTS, "latitude", "rho0", "sigma0")
     return [*(NGDRIFT.value_reference(n) for n in (*names, "k_x", "k_y", "k_z")),
             *(NGCOMPENSATOR.value_reference(n) for n in (
                 *names, "method", "k_meas_x", "k_meas_y", "k_meas_z",
                 "k_hat_x", "k_hat_y", "k_hat_z"))]
+
+
+def _all_coefficients(m: np.ndarray) -> np.ndarray:
+    """(n, 4) or (n, 12) coefficients as (n, 12), the higher harmonics 0 where absent."""
+    m = np.asarray(m, dtype=np.float64)
+    m = m.reshape(-1, len(ALL_COEFFICIENTS) if m.shape[-1] == len(ALL_COEFFICIENTS)
+                  else len(COEFFICIENTS))
+    out = np.zeros((len(m), len(ALL_COEFFICIENTS)))
+    out[:, :m.shape[1]] = m
+    return np.ascontiguousarray(out)
 
 
 _DOUBLES = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
@@ -274,10 +313,14 @@ class BatchRunner:
     def run(self, m_true: np.ndarray, m_estimate: np.ndarray, method: int | np.ndarray,
             latitude: np.ndarray, rho0: np.ndarray, sigma0: np.ndarray, *, step: float,
             n_steps: int, output_every: int = 1) -> np.ndarray:
-        """Residuals (rad), shape (n, n_steps // output_every + 1); angles in rad."""
-        m_true = np.ascontiguousarray(m_true, dtype=np.float64).reshape(-1, 4)
+        """Residuals (rad), shape (n, n_steps // output_every + 1); angles in rad.
+
+        ``m_true``, ``m_estimate``: (n, 4) m11 ... m22, or (n, 12) with the higher harmonics
+        in the order of ALL_COEFFICIENTS."""
+        m_true, m_estimate = (_all_coefficients(m) for m in (m_true, m_estimate))
         n = len(m_true)
-        m_estimate = np.ascontiguousarray(m_estimate, dtype=np.float64).reshape(n, 4)
+        if m_estimate.shape != m_true.shape:
+            raise ValueError(f"m_estimate has shape {m_estimate.shape}, m_true {m_true.shape}")
         methods = np.ascontiguousarray(np.broadcast_to(method, (n,)), dtype=np.intc)
         latitude, rho0, sigma0 = (np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=np.float64)
                                   for a in (latitude, rho0, sigma0))
@@ -476,8 +519,10 @@ def write_outputs(scenario: Scenario, out_dir: Path, paths: list[Path]) -> dict[
         data["rho0_deg"], data["sigma0_deg"], residual.max(axis=1), residual[:, -1]])
     out_dir.mkdir(parents=True, exist_ok=True)
     summary_path = out_dir / "summary.csv"
-    np.savetxt(summary_path, summary, delimiter=",", header=",".join(SUMMARY_COLUMNS),
-               comments="", fmt=["%d", *["%.17g"] * (len(SUMMARY_COLUMNS) - 1)])
+    columns = summary_columns(ALL_COEFFICIENTS if data["m_true"].shape[1] > len(COEFFICIENTS)
+                              else COEFFICIENTS)
+    np.savetxt(summary_path, summary, delimiter=",", header=",".join(columns),
+               comments="", fmt=["%d", *["%.17g"] * (len(columns) - 1)])
     times = np.asarray(scenario.times)
     levels = np.percentile(residual, PERCENTILES, axis=0)
     percentiles_path = out_dir / "percentiles.csv"
