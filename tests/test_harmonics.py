@@ -534,4 +534,4 @@ def test_monte_carlo_samples_the_harmonics_and_runs_them(fmu_dir):
                          sigma0_deg=float(inputs["sigma0_deg"][j]))
         reference = run_driver(sample, fmu_dir)["residual"]
         np.testing.assert_allclose(residual[j], reference, rtol=0, atol=1e-12)
-    assert COEFFICIENTS == ALL_COEFFICIENTS[:4]
+    assert ALL_COEFFICIENTS[:4] == COEFFICIENTS
