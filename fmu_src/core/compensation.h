@@ -13,7 +13,64 @@ typedef struct {
     double m11, m12, m21, m22; /* estimated drift coefficients (dimensionless) */
     double latitude;           /* rad */
     double rho0, sigma0;       /* initial axis, rad */
+    double m1h[4], m2h[4];     /* m13 ... m16 and m23 ... m26 (harmonics.md), 0 by default */
 } DriftEstimate;
+
+/* 1 if a harmonic above the second is non-zero. */
+int drift_estimate_has_harmonics(const DriftEstimate *p);
+/* m1 = m11 ... m16, m2 = m21 ... m26. */
+void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]);
+
+/* ---- method 1 with the higher harmonics (harmonic_first.c) --------------------
+ * mu-bar' = F(mu) = (1 - mu^2) b(mu), sigma-bar' = G(mu) (harmonics.md; b, G from
+ * harmonic_terms.c), closed form by partial fractions over the roots of F, inverted by a
+ * safeguarded Newton in w = ln|mu* - mu-bar| (mu* the equilibrium mu-bar tends to). */
+
+#define HF_MAX_ROOTS 7 /* the poles +-1 and the up to five roots of b */
+
+typedef struct {
+    int regime;       /* see harmonic_first_init */
+    double mu_star;   /* see harmonic_first_init */
+    int moving;       /* 0: mu-bar stays at mu0 (an equilibrium, or b = 0) */
+    double mu0, nu0, sigma0;
+    double one_m0, one_p0; /* 1 - mu0, 1 + mu0 (from rho0, without cancellation) */
+    double g_rate;    /* sigma-bar' while mu-bar stays: G(mu0), or G(mu*) after tau_cap */
+    double dir;       /* sign of mu-bar' */
+    int n_roots;      /* the roots r_i of F, a complex pair as one (residues doubled: 2 Re) */
+    double dist_re[HF_MAX_ROOTS], dist_im[HF_MAX_ROOTS]; /* mu0 - r_i */
+    double inv_re[HF_MAX_ROOTS], inv_im[HF_MAX_ROOTS];   /* 1/(mu0 - r_i) */
+    double res_re[HF_MAX_ROOTS], res_im[HF_MAX_ROOTS];   /* residue of 1/F at r_i */
+    double sres_re[HF_MAX_ROOTS], sres_im[HF_MAX_ROOTS]; /* residue of G/F at r_i */
+    double anchor_root[2]; /* phase 0: the equilibrium behind mu0; phase 1: mu* */
+    int anchor[2];         /* their indices among the roots (-1: phase 0 not used) */
+    double anchor_sign[2]; /* mu = anchor_root + anchor_sign e^v */
+    double v0[2];          /* ln|mu0 - anchor_root| */
+    double v_end[2];       /* phase 0 ends, phase 1 starts at v_end (the midpoint) */
+    double tau_mid;        /* phase 0 for tau < tau_mid */
+    double phase1_offset;  /* tau = tau_of_v(phase 1) + phase1_offset */
+    int n_poly;       /* sigma-bar: + sum_d poly[d] (mu - mu0)^(d+1), the polynomial part */
+    double poly[6];
+    double tau_cap, sigma_cap; /* beyond tau_cap mu-bar is at mu* to machine precision */
+    double m1[6], m2[6], sin_lat, cos_lat; /* for the periodic terms of method 2 */
+} HarmonicFirst;
+
+/* Regime (harmonics.md; for two harmonics the codes of first_approximation_regime):
+ * 1 to the north pole, 2 to the south pole, with no equilibrium in (-1, 1) behind the
+ * axis; 3 to a stable equilibrium mu* in (-1, 1) (also: the axis starts on it);
+ * 4 to a pole, away from the equilibrium mu* in (-1, 1) behind it (also: the axis starts on
+ * an unstable one); 5 to (or on) a multiple root mu* of F in (-1, 1) (semi-stable);
+ * 0 a multiple root of F at a pole (b(1) = 0 or b(-1) = 0). An axis on a pole moves as from
+ * just off it. mu_star: the equilibrium of the regime (1, 2: the pole, or mu0 on a pole).
+ * Exactly on a multiple root the closed form is not used: mu-bar stays (regime 5), and
+ * where the axis tends to one from the side it approaches algebraically, slowly; there
+ * the partial fractions lose accuracy like the inverse distance of the nearby roots. */
+void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p);
+/* Method 2's periodic terms with the harmonics, the construction of (3.4): u and nu^2 v at
+ * (mu-bar, nu-bar, sigma-bar) and tau (v = the second / nu-bar^2). */
+void harmonic_periodic_terms(const HarmonicFirst *h, double mu, double nu, double sigma, double tau, double *u,
+                             double *v_nu2);
+/* mu-bar, nu-bar, sigma-bar at tau >= 0 (tau <= 0: the initial values). */
+void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double *nu, double *sigma);
 
 /* ---- method 1: first approximation (3.1), closed form ----------------------- */
 
@@ -22,6 +79,8 @@ typedef struct {
     double f1mu, f2mu, f1sigma, f2sigma; /* coefficients of (3.1), per unit tau */
     double z0;                           /* atanh(cos rho0); +-inf at a pole */
     int on_pole;                         /* rho0 is 0 or pi: the axis stays there */
+    int harmonics;                       /* a harmonic above the second: h is used */
+    HarmonicFirst h;
 } FirstApproximation;
 
 void first_approximation_init(FirstApproximation *fa, const DriftEstimate *p);
@@ -42,6 +101,33 @@ int improved_first_approximation_axis(const FirstApproximation *fa, double tau, 
 
 /* ---- method 3: second-order averaging, pole-regular vector form --------------- */
 
+/* With the higher harmonics (harmonic_second.c): Omega, W and U~ = U~1 + U~2 computed at
+ * init from the averaging construction at frozen axes (exact discrete Fourier transforms)
+ * and stored as polynomials on the sphere. */
+#define HS_HARMONICS 6
+#define HS_SAMPLES 32   /* per period of tau: exact below harmonic 16 (the integrand has 12) */
+#define HS_RATE_NODES 16 /* Chebyshev nodes of Omega, W (degree <= 11) */
+#define HS_DEGREE 13    /* degree of U~ in the axis (2 N + 1) */
+#define HS_Z_NODES 14   /* circles of latitude of the fit of U~ */
+#define HS_W_COEF 196   /* sum over a = -13 ... 13 of 14 - |a| */
+#define HS_Z_COEF 105   /* sum over a = 0 ... 13 of 14 - a */
+
+typedef struct {
+    double alpha[HS_HARMONICS], beta[HS_HARMONICS]; /* (-1)^(j+1) m_1j, m_2j */
+    double sin_lat, cos_lat;
+    double cos_tab[HS_SAMPLES], sin_tab[HS_SAMPLES];
+    double omega_cheb[HS_RATE_NODES], w_cheb[HS_RATE_NODES]; /* Chebyshev coefficients in K3 */
+    /* U~_x + i U~_y = sum_a w^a P_a(Z) (w^a read as wb^|a| for a < 0), U~_z likewise with
+     * real values (a >= 0 stored); P_a as Z-polynomial coefficients, a = -13 ... 13 in turn */
+    double pw_re[HS_W_COEF], pw_im[HS_W_COEF], pz_re[HS_Z_COEF], pz_im[HS_Z_COEF];
+} HarmonicSecond;
+
+void harmonic_second_init(HarmonicSecond *hs, const DriftEstimate *p);
+/* Omega(K3) and W(K3) of the averaged equation, per unit tau. */
+void hs_rates(const HarmonicSecond *hs, double mu, double *omega, double *w);
+/* U~1 + U~2 at the Earth-frame unit axis Kt. */
+void hs_u(const HarmonicSecond *hs, const double Kt[3], double U[3]);
+
 typedef struct {
     DriftEstimate p;
     double coef[6];    /* {m11, m12, m21, m22, sin, cos of the latitude}: p of second_order_terms.h */
@@ -52,6 +138,8 @@ typedef struct {
     double pole;       /* +-1 where K0 is exactly on a pole (it stays there; averaged unused), else 0 */
     double tau_last;   /* tau of the last prediction (0 after init) */
     double sigma_last; /* azimuth of the last prediction, for continuity */
+    int harmonics;     /* a harmonic above the second: hs replaces coef and ucoef */
+    HarmonicSecond hs;
 } SecondApproximation;
 
 /* Returns DOP853_OK, or the integrator's error for the averaged equation. */

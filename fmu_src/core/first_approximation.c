@@ -41,6 +41,7 @@
  * Method 2 near the poles: see improved_first_approximation_axis.
  */
 #include <math.h>
+#include <string.h>
 
 #include "compensation.h"
 
@@ -352,12 +353,21 @@ void first_approximation_init(FirstApproximation *fa, const DriftEstimate *p) {
     const double mu0 = cos(p->rho0), nu0 = fabs(sin(p->rho0));
     fa->on_pole = nu0 == 0.0 || fabs(mu0 / nu0) > sinh(Z_MAX);
     fa->z0 = fa->on_pole ? (mu0 > 0 ? HUGE_VAL : -HUGE_VAL) : asinh(mu0 / nu0);
+    fa->harmonics = drift_estimate_has_harmonics(p);
+    if (fa->harmonics)
+        harmonic_first_init(&fa->h, p);
+    else
+        memset(&fa->h, 0, sizeof fa->h);
 }
 
 void first_approximation_eval(const FirstApproximation *fa, double tau, double *mu, double *nu, double *sigma) {
     const double mu0 = cos(fa->p.rho0), sin_rho0 = sin(fa->p.rho0);
     const double nu0 = fabs(sin_rho0);
     const double sigma0 = sin_rho0 < 0 ? fa->p.sigma0 + PI_ : fa->p.sigma0;
+    if (fa->harmonics) {
+        harmonic_first_eval(&fa->h, tau, mu, nu, sigma);
+        return;
+    }
     if (tau == 0.0) { /* the initial axis exactly */
         *mu = mu0;
         *nu = nu0;
@@ -375,6 +385,7 @@ void first_approximation_eval(const FirstApproximation *fa, double tau, double *
 }
 
 int first_approximation_regime(const FirstApproximation *fa) {
+    if (fa->harmonics) return fa->h.regime;
     const double f1 = fa->f1mu, f2 = fa->f2mu;
     if (fabs(f1) > fabs(f2)) return f1 > 0 ? 1 : 2;
     if (fabs(f1) < fabs(f2)) return f2 > 0 ? 3 : 4;
@@ -382,6 +393,7 @@ int first_approximation_regime(const FirstApproximation *fa) {
 }
 
 double first_approximation_mu_star(const FirstApproximation *fa) {
+    if (fa->harmonics) return fa->h.mu_star;
     const double a = fa->f1mu, b = fa->f2mu;
     if (fabs(a) < fabs(b)) return a / b; /* regimes 3 and 4 */
     /* compensation.limit_mu without an interior equilibrium */
@@ -433,14 +445,21 @@ int improved_first_approximation_axis(const FirstApproximation *fa, double tau, 
     const double c2 = (cos(2.0 * sb) - cos(2.0 * th)) / 2.0;
     const double s1 = sin(sb) + sin(th);
     const double s2 = (sin(2.0 * sb) + sin(2.0 * th)) / 2.0;
-    const double u = (-m11 * nb * c * c1 + m12 * (mb * nb * s2p * c1 + nb * nb * c2p * c2) - m21 * mb * nb * c * s1 +
-                      m22 * (nb * (2.0 * mb * mb - 1.0) * s2p * s1 + mb * nb * nb * c2p * s2));
+    double u, v_nu2 = 0.0;
+    if (fa->harmonics)
+        harmonic_periodic_terms(&fa->h, mb, nb, sb, tau, &u, &v_nu2);
+    else
+        u = (-m11 * nb * c * c1 + m12 * (mb * nb * s2p * c1 + nb * nb * c2p * c2) - m21 * mb * nb * c * s1 +
+             m22 * (nb * (2.0 * mb * mb - 1.0) * s2p * s1 + mb * nb * nb * c2p * s2));
     int pole = fa->on_pole || !(nb > 0.0);
     double v = 0.0;
     if (!pole) {
         const double inv_nu = 1.0 / nb;
-        v = (-m11 * mb * inv_nu * c * s1 + m12 * ((2.0 * mb * mb - 1.0) * s2p * s1 * inv_nu + mb * c2p * s2) +
-             m21 * c * c1 * inv_nu - m22 * (mb * inv_nu * s2p * c1 + c2p * c2));
+        if (fa->harmonics)
+            v = v_nu2 * inv_nu * inv_nu;
+        else
+            v = (-m11 * mb * inv_nu * c * s1 + m12 * ((2.0 * mb * mb - 1.0) * s2p * s1 * inv_nu + mb * c2p * s2) +
+                 m21 * c * c1 * inv_nu - m22 * (mb * inv_nu * s2p * c1 + c2p * c2));
         pole = !isfinite(v) || !isfinite(sb + v);
     }
     if (pole) {

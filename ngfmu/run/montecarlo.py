@@ -94,7 +94,9 @@ from ngfmu.errors import UserError
 from ngfmu.fmu import build
 from ngfmu.fmu.variables import DAY, MODELS, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
 from ngfmu.run.scenario import (
+    ALL_COEFFICIENTS,
     COEFFICIENTS,
+    HARMONICS,
     Scenario,
     ScenarioError,
     read_toml,
@@ -102,20 +104,42 @@ from ngfmu.run.scenario import (
 )
 
 PERCENTILES = (50.0, 95.0, 99.7)
-CLIPPED_INPUTS = (*(f"{m}_true" for m in COEFFICIENTS), *(f"{m}_estimate" for m in COEFFICIENTS),
-                  "latitude_deg", "rho0_deg")
+CLIPPED_INPUTS = (*(f"{m}_true" for m in ALL_COEFFICIENTS),
+                  *(f"{m}_estimate" for m in ALL_COEFFICIENTS), "latitude_deg", "rho0_deg")
 """The inputs that may be clipped, in the order of the bits of a run's clipped flags."""
-VALID_RANGES = {**dict.fromkeys(CLIPPED_INPUTS[:8], (-1.0, 1.0)),
+_N_CLIPPED_COEFFICIENTS = 2 * len(ALL_COEFFICIENTS)
+VALID_RANGES = {**dict.fromkeys(CLIPPED_INPUTS[:_N_CLIPPED_COEFFICIENTS], (-1.0, 1.0)),
                 "latitude_deg": (-90.0, 90.0), "rho0_deg": (0.0, 180.0)}
-SUMMARY_COLUMNS = (
-    "run", *CLIPPED_INPUTS[:8], "latitude_deg", "rho0_deg", "sigma0_deg", "max_residual_arcsec",
-    "final_residual_arcsec", "clipped")
+SUMMARY_TAIL = ("latitude_deg", "rho0_deg", "sigma0_deg", "max_residual_arcsec",
+                "final_residual_arcsec", "clipped")
+"""The columns of summary.csv after the coefficients."""
 CONNECT_TIMEOUT_S = 10.0
 """How long to wait for the dask scheduler at ``--scheduler`` to answer."""
 _DRAWS = 11
 """Draws per run: 4 true-m, 4 calibration, latitude, rho0 normals, 1 uniform for sigma0."""
-_FORMAT = 3
+_HARMONIC_DRAWS = 2 * len(HARMONICS)
+"""Then, in a study with higher harmonics: 8 true-m and 8 calibration normals."""
+_FORMAT = 4
 """Version of the batch files: part of the fingerprint."""
+
+
+def sampled_coefficients(scenario: Scenario) -> tuple[str, ...]:
+    """The coefficients a study samples: m11 ... m22, and the higher harmonics m13 ... m26
+    (harmonics.md) when the scenario sets any of them in [gyro] or [compensator]; otherwise
+    they stay 0 and a two-harmonic study draws what it always drew."""
+    if any(scenario.gyro.get(m, 0.0) or scenario.compensator.get(m, 0.0) for m in HARMONICS):
+        return ALL_COEFFICIENTS
+    return COEFFICIENTS
+
+
+def summary_columns(names: tuple[str, ...] = COEFFICIENTS) -> tuple[str, ...]:
+    """The columns of summary.csv for the sampled coefficients ``names``."""
+    return ("run", *(f"{m}_true" for m in names), *(f"{m}_estimate" for m in names),
+            *SUMMARY_TAIL)
+
+
+SUMMARY_COLUMNS = summary_columns()
+"""The columns of summary.csv of a two-harmonic study."""
 
 
 class MonteCarloError(RuntimeError):
@@ -196,32 +220,42 @@ def communication_times(scenario: Scenario) -> np.ndarray:
 
 def sample_inputs(scenario: Scenario, config: MonteCarloConfig, start: int,
                   stop: int) -> dict[str, np.ndarray]:
-    """The inputs of runs ``start .. stop - 1``: m_true, m_estimate (n, 4), degrees (n,),
-    and ``clipped`` (n,): bit j set when input :data:`CLIPPED_INPUTS`\\ [j] was clipped."""
+    """The inputs of runs ``start .. stop - 1``: m_true, m_estimate (n, 4), or (n, 12) with
+    the higher harmonics (:func:`sampled_coefficients`), degrees (n,), and ``clipped``
+    (n,): bit j set when input :data:`CLIPPED_INPUTS`\\ [j] was clipped."""
     n = stop - start
-    draws = np.empty((n, _DRAWS))
+    names = sampled_coefficients(scenario)
+    h = len(names) - len(COEFFICIENTS)
+    draws = np.empty((n, _DRAWS + 2 * h))
     for j, run in enumerate(range(start, stop)):
         rng = np.random.Generator(np.random.PCG64(
             np.random.SeedSequence(config.seed, spawn_key=(run,))))
         draws[j, :_DRAWS - 1] = rng.standard_normal(_DRAWS - 1)
         draws[j, _DRAWS - 1] = rng.random()
-    gyro = np.array([scenario.gyro[m] for m in COEFFICIENTS])
-    bias = np.array([scenario.compensator[m] for m in COEFFICIENTS]) - gyro
-    raw_true = gyro + config.m_sigma * draws[:, 0:4]
+        draws[j, _DRAWS:] = rng.standard_normal(2 * h)
+    gyro = np.array([scenario.gyro[m] for m in names])
+    bias = np.array([scenario.compensator[m] for m in names]) - gyro
+    z_true = np.hstack([draws[:, 0:4], draws[:, _DRAWS:_DRAWS + h]])
+    z_cal = np.hstack([draws[:, 4:8], draws[:, _DRAWS + h:_DRAWS + 2 * h]])
+    raw_true = gyro + config.m_sigma * z_true
     m_true = np.clip(raw_true, -1.0, 1.0)
-    raw = np.column_stack([  # the estimate's error is about the (clipped) true value
-        raw_true, m_true + bias + config.calibration_sigma * draws[:, 4:8],
-        scenario.latitude_deg + config.latitude_sigma_deg * draws[:, 8],
+    raw_estimate = m_true + bias + config.calibration_sigma * z_cal  # about the clipped truth
+    coefficients = np.zeros((n, _N_CLIPPED_COEFFICIENTS))  # absent harmonics: 0, never clipped
+    coefficients[:, :len(names)] = raw_true
+    coefficients[:, len(ALL_COEFFICIENTS):len(ALL_COEFFICIENTS) + len(names)] = raw_estimate
+    raw = np.column_stack([
+        coefficients, scenario.latitude_deg + config.latitude_sigma_deg * draws[:, 8],
         scenario.rho0_deg + config.rho0_sigma_deg * draws[:, 9]])
     low, high = np.array([VALID_RANGES[name] for name in CLIPPED_INPUTS]).T
     clipped_values = np.clip(raw, low, high)
     flags = (clipped_values != raw) @ (1 << np.arange(len(CLIPPED_INPUTS)))
     sigma0 = (360.0 * draws[:, 10] if config.sigma0_uniform
               else np.full(n, scenario.sigma0_deg))
-    return {"run": np.arange(start, stop), "m_true": clipped_values[:, 0:4],
-            "m_estimate": clipped_values[:, 4:8], "latitude_deg": clipped_values[:, 8],
-            "rho0_deg": clipped_values[:, 9], "sigma0_deg": sigma0,
-            "clipped": flags.astype(np.uint16)}
+    first_estimate = len(ALL_COEFFICIENTS)
+    return {"run": np.arange(start, stop), "m_true": clipped_values[:, 0:len(names)],
+            "m_estimate": clipped_values[:, first_estimate:first_estimate + len(names)],
+            "latitude_deg": clipped_values[:, -2], "rho0_deg": clipped_values[:, -1],
+            "sigma0_deg": sigma0, "clipped": flags.astype(np.uint32)}
 
 
 def clipped_names(flags: int) -> list[str]:
@@ -382,11 +416,21 @@ def missing_files(dist: Path) -> list[str]:
 
 
 def _value_references() -> list[int]:
-    names = (*COEFFICIENTS, "latitude", "rho0", "sigma0")
+    names = (*ALL_COEFFICIENTS, "latitude", "rho0", "sigma0")
     return [*(NGDRIFT.value_reference(n) for n in (*names, "k_x", "k_y", "k_z")),
             *(NGCOMPENSATOR.value_reference(n) for n in (
                 *names, "method", "k_meas_x", "k_meas_y", "k_meas_z",
                 "k_hat_x", "k_hat_y", "k_hat_z"))]
+
+
+def _all_coefficients(m: np.ndarray) -> np.ndarray:
+    """(n, 4) or (n, 12) coefficients as (n, 12), the higher harmonics 0 where absent."""
+    m = np.asarray(m, dtype=np.float64)
+    m = m.reshape(-1, len(ALL_COEFFICIENTS) if m.shape[-1] == len(ALL_COEFFICIENTS)
+                  else len(COEFFICIENTS))
+    out = np.zeros((len(m), len(ALL_COEFFICIENTS)))
+    out[:, :m.shape[1]] = m
+    return np.ascontiguousarray(out)
 
 
 _DOUBLES = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
@@ -440,9 +484,10 @@ class BatchRunner:
         """Residuals (rad) at every ``output_every``-th of the communication points
         ``times`` (s, increasing), shape (n, (len(times) - 1) // output_every + 1);
         angles in rad."""
-        m_true = np.ascontiguousarray(m_true, dtype=np.float64).reshape(-1, 4)
+        m_true, m_estimate = (_all_coefficients(m) for m in (m_true, m_estimate))
         n = len(m_true)
-        m_estimate = np.ascontiguousarray(m_estimate, dtype=np.float64).reshape(n, 4)
+        if m_estimate.shape != m_true.shape:
+            raise ValueError(f"m_estimate has shape {m_estimate.shape}, m_true {m_true.shape}")
         methods = np.ascontiguousarray(np.broadcast_to(method, (n,)), dtype=np.intc)
         latitude, rho0, sigma0 = (np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=np.float64)
                                   for a in (latitude, rho0, sigma0))
@@ -793,7 +838,7 @@ def write_outputs(scenario: Scenario, out_dir: Path, kept: list[tuple[int, int, 
     summary_path = out_dir / "summary.csv"
     partial = summary_path.with_name("summary.csv.part")
     with partial.open("w") as summary:
-        summary.write(",".join(SUMMARY_COLUMNS) + "\n")
+        summary.write(",".join(summary_columns(sampled_coefficients(scenario))) + "\n")
         for batch in load_batches(kept):
             summary.write(_summary_lines(batch))
             histogram.add_sparse(batch["hist_index"], batch["hist_count"], batch["hist_min"],
@@ -916,7 +961,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{scenario.name}: all {result.runs} runs already in {args.out / 'batches'}")
     if result.clipped_runs:
         detail = ", ".join(f"{name} {count} to [{VALID_RANGES[name][0]:g}, "
-                           f"{VALID_RANGES[name][1]:g}]" for name, count in result.clipped.items())
+                           f"{VALID_RANGES[name][1]:g}]" for name, count in result.clipped.items()
+                           if count)
         print(f"clipped to the valid range: {result.clipped_runs} of {result.runs} runs "
               f"({detail}); see the clipped column of summary.csv")
     for path in result.paths.values():
