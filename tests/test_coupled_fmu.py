@@ -110,8 +110,8 @@ def test_model_description_keeps_units_bounds_and_enumeration(ngsystem_fmu, fmu_
     for spec in (NGDRIFT, NGCOMPENSATOR):
         part_md = fmpy.read_model_description(str(fmu_dir / f"{spec.identifier}.fmu"))
         for v in part_md.modelVariables:
-            if v.causality in ("independent", "input"):
-                continue
+            if v.causality in ("independent", "input") or v.derivative is not None:
+                continue  # time, the linked inputs and Model Exchange's derivatives
             w = variables[f"{spec.identifier}.{v.name}"]
             for attribute in ("type", "causality", "variability", "unit", "displayUnit",
                               "min", "max", "start", "description"):

@@ -80,10 +80,11 @@ def test_communication_points_end_at_the_run_length():
     assert Scenario(days=1.0, step_s=3600.0).times == [i * 3600.0 for i in range(25)]
 
 
-@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("engine", [e for e in ENGINES if e != "osp"])
 def test_a_step_that_does_not_divide_the_run_ends_at_the_run_length(fmu_dir, engine):
     """days = 0.5, step 7000 s: six steps of 7000 s and a last one of 1200 s, on every
-    engine (the container steps internally at gcd(7000, 1200) = 200 s)."""
+    engine but osp (refused, below; the container steps internally at gcd(7000, 1200) =
+    200 s)."""
     scenario = Scenario(days=0.5, step_s=7000.0, engine=engine)
     result = system.run_engine(scenario, fmu_dir)
     np.testing.assert_array_equal(result["time"], [*(i * 7000.0 for i in range(7)), DAY / 2])
@@ -103,6 +104,8 @@ def test_a_step_that_does_not_divide_the_run_ends_at_the_run_length(fmu_dir, eng
      "[run] engine = 'container' keeps every step in memory"),
     ({"engine": "container", "days": 1.0, "step_s": 7000.0001},
      "engine = 'container' steps NGSystem.fmu at a fixed step"),
+    ({"engine": "osp", "days": 0.5, "step_s": 7000.0},
+     "[run] step_s = 7000 does not divide the run (days * 86400 = 43200 s) and engine = 'osp'"),
 ])
 def test_engines_refuse_what_they_cannot_run_before_starting(change, message):
     with pytest.raises(ScenarioError) as error:

@@ -74,6 +74,7 @@ TOOL_PRODUCTS: dict[str, str] = {
     "gen_dop853_tableau.py": "fmu_src/core/dop853_tableau.h",
     "gen_second_order_c.py": "fmu_src/core/second_order_terms.h/.c",
     "make_references.py": "tests/references/",
+    "mutate.py": "a table of mutations",
 }
 """What the first docstring line of each tools/ script must name."""
 

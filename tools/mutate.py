@@ -1,4 +1,6 @@
-"""Mutation smoke test: do the tests notice a small plausible error in the numerics?
+"""Print a table of mutations the tests kill; run it before calling a numerical change done.
+
+A mutation smoke test: do the tests notice a small plausible error in the numerics?
 
 Each mutation below is a small change of the C (``fmu_src``) and/or of its numpy twin
 (``ngfmu/models``): a sign, a factor 2, a swapped pair of coefficients, a dropped
