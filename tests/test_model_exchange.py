@@ -27,6 +27,10 @@ from ngfmu.units import DAY, EARTH_RATE, RAD_TO_ARCSEC
 PARAMETERS = {"m11": 0.013, "m12": -0.007, "m21": 0.011, "m22": -0.017,
               "latitude": math.radians(37.0), "rho0": math.radians(61.0),
               "sigma0": math.radians(-23.0)}
+HARMONIC_PARAMETERS = {**PARAMETERS, "m13": 0.009, "m14": -0.006, "m15": 0.004, "m16": -0.002,
+                       "m23": -0.008, "m24": 0.005, "m25": -0.003, "m26": 0.0025}
+"""The same with every higher harmonic non-zero (harmonics.md)."""
+FIELDS = {"two-harmonics": PARAMETERS, "six-harmonics": HARMONIC_PARAMETERS}
 STATES = ("k_x", "k_y", "k_z")
 DERIVATIVES = tuple(f"der({name})" for name in STATES)
 OUTPUTS = ("k_x", "k_y", "k_z", "mu", "rho", "sigma", "drift_angle")
@@ -162,9 +166,10 @@ POINTS = [  # (t in s, k): off the sphere too, where the pole-regular field is s
 ]
 
 
-def test_derivatives_are_the_drift_torque_of_the_numpy_reference(ngdrift_fmu):
-    p = DriftParameters(**PARAMETERS)
-    with _me_instance(ngdrift_fmu) as inst:
+@pytest.mark.parametrize("field", sorted(FIELDS))
+def test_derivatives_are_the_drift_torque_of_the_numpy_reference(ngdrift_fmu, field):
+    p = DriftParameters(**FIELDS[field])
+    with _me_instance(ngdrift_fmu, FIELDS[field]) as inst:
         for t, k in POINTS:
             k = np.array(k) / np.linalg.norm(k)  # the reference's literal form holds on the sphere
             _set(inst.slave, t, k)
@@ -173,14 +178,15 @@ def test_derivatives_are_the_drift_torque_of_the_numpy_reference(ngdrift_fmu):
                                        atol=1e-15 * EARTH_RATE)
 
 
-def test_directional_derivatives_agree_with_finite_differences(ngdrift_fmu):
+@pytest.mark.parametrize("field", sorted(FIELDS))
+def test_directional_derivatives_agree_with_finite_differences(ngdrift_fmu, field):
     vr = {name: NGDRIFT.value_reference(name) for name in (*OUTPUTS, *DERIVATIVES)}
     states = [vr[name] for name in STATES]
     unknowns = list(DERIVATIVES) + list(OUTPUTS)
     sigma_vr = vr["sigma"]
     rng = np.random.default_rng(7)
     checked = 0
-    with _me_instance(ngdrift_fmu) as inst:
+    with _me_instance(ngdrift_fmu, FIELDS[field]) as inst:
         model = inst.slave
         for t, k in POINTS:
             for _ in range(3):

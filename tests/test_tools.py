@@ -42,6 +42,12 @@ GENERATED: dict[str, tuple[str, str]] = {
     "docs/accuracy.json": (
         "ngfmu/reports/accuracy.py",
         "tests/test_tools.py::test_accuracy_figures_are_of_the_current_grid"),
+    "fmu_src/core/harmonic_terms.h": (
+        "tools/gen_harmonic_terms_c.py",
+        "tests/test_harmonics.py::test_generated_harmonic_terms_are_current"),
+    "fmu_src/core/harmonic_terms.c": (
+        "tools/gen_harmonic_terms_c.py",
+        "tests/test_harmonics.py::test_generated_harmonic_terms_are_current"),
     "tests/references/README.md": (
         "tools/make_references.py",
         "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
@@ -59,6 +65,22 @@ GENERATED: dict[str, tuple[str, str]] = {
         "tests/test_regression.py::test_simulate_fmu_matches_reference"),
     "tests/references/NGCompensator/NGCompensator_in.csv": (
         "tools/make_references.py", "tests/test_regression.py::test_references_are_consistent"),
+    **{f"tests/references/harmonics/{name}": ("tools/make_references.py", check)
+       for name, check in (
+           ("README.md", "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
+           ("NGDrift/NGDrift_ref.opt",
+            "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
+           ("NGCompensator/NGCompensator_ref.opt",
+            "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
+           ("NGDrift/NGDrift_start.opt",
+            "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
+           ("NGCompensator/NGCompensator_start.opt",
+            "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
+           ("NGDrift/NGDrift_ref.csv", "tests/test_harmonics.py::test_harmonic_references"),
+           ("NGCompensator/NGCompensator_ref.csv",
+            "tests/test_harmonics.py::test_harmonic_references"),
+           ("NGCompensator/NGCompensator_in.csv",
+            "tests/test_harmonics.py::test_harmonic_references"))},
     "tests/references/NGDrift/NGDrift_start.opt": (
         "tools/make_references.py",
         "tests/test_tools.py::test_reference_texts_are_those_of_the_generator"),
@@ -75,6 +97,8 @@ TOOL_PRODUCTS: dict[str, str] = {
     "gen_second_order_c.py": "fmu_src/core/second_order_terms.h/.c",
     "make_references.py": "tests/references/",
     "mutate.py": "a table of mutations",
+    "derive_harmonics.py": "harmonic_terms.h/.c",
+    "gen_harmonic_terms_c.py": "fmu_src/core/harmonic_terms.h/.c",
 }
 """What the first docstring line of each tools/ script must name."""
 
@@ -161,8 +185,8 @@ def test_accuracy_report_is_rendered_from_its_figures():
 def test_accuracy_figures_are_of_the_current_grid():
     """The measured cases, methods and horizons are those the generator would run now."""
     figures = _figures()
-    assert [row["case"] for row in figures["grid"]] == [case.__dict__
-                                                        for case in accuracy.grid()]
+    assert [row["case"] for row in figures["grid"]] == [
+        case.__dict__ for case in accuracy.grid((*accuracy.COMBINATIONS, "harmonics"))]
     assert {name: entry["parameters"] for name, entry in figures["near_pole"].items()} == \
         accuracy.NEAR_POLE_CASES
     for entry in [*figures["grid"], *figures["near_pole"].values()]:
@@ -192,3 +216,10 @@ def test_reference_texts_are_those_of_the_generator():
                               ("NGCompensator", make.COMPENSATOR_PARAMETERS)):
         assert (REFERENCES / model / f"{model}_start.opt").read_text() == \
             make.start_text(parameters), model
+    harmonics = REFERENCES / "harmonics"
+    assert _without_fmpy_version((harmonics / "README.md").read_text()) == \
+        _without_fmpy_version(make.harmonics_readme_text())
+    for model in ("NGDrift", "NGCompensator"):
+        assert (harmonics / model / f"{model}_ref.opt").read_text() == make.opt_text()
+        assert (harmonics / model / f"{model}_start.opt").read_text() == \
+            make.start_text(make.HARMONIC_PARAMETERS), model

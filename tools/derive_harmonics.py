@@ -1,4 +1,6 @@
-"""Sympy derivation of the first approximation with the higher harmonics of harmonics.md.
+"""Sympy derivation behind harmonic_terms.h/.c (harmonics.md); rerun it to print or check them.
+
+The first approximation with the higher harmonics of harmonics.md.
 
 Run ``python tools/derive_harmonics.py`` to print the results; import it for the
 expressions (``tests/test_harmonics.py`` does) or the C99 code (:func:`emit_c_first`,

@@ -1,5 +1,6 @@
-"""Generate ``fmu_src/core/harmonic_terms.h`` and ``harmonic_terms.c`` from the sympy
-derivation of ``tools/derive_harmonics.py`` (the first approximation with the higher
+"""Generate fmu_src/core/harmonic_terms.h/.c; rerun when tools/derive_harmonics.py changes.
+
+From the sympy derivation of ``tools/derive_harmonics.py`` (the first approximation with the higher
 harmonics of harmonics.md: the polynomials b(mu) and G(mu) of mu-bar' = (1 - mu^2) b and
 sigma-bar' = G).
 

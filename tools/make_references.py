@@ -84,6 +84,9 @@ LIMIT_RESIDUAL = 1e-12
 """rad: the residual output against great_circle_angle of inputs and prediction."""
 LIMIT_FULL_MODEL = (1.25 * 25.6 + 0.5) / RAD_TO_ARCSEC
 """rad: NGCompensator's k_hat (method 3) against NGDrift's k, 1.25 x measured + 0.5 arcsec."""
+LIMIT_FULL_MODEL_HARMONICS = (1.25 * 169.6 + 0.5) / RAD_TO_ARCSEC
+"""rad: the same for the six-harmonic case (larger coefficients: 169.6 arcsec measured over
+the 3 days, error order 2.96 in a scale factor of the coefficients)."""
 
 
 def outputs(model: str) -> list[str]:
@@ -146,7 +149,8 @@ def check_drift(result: np.ndarray, parameters: dict[str, float] = DRIFT_PARAMET
 
 
 def check_compensator(result: np.ndarray, inputs: np.ndarray,
-                      parameters: dict[str, float] = COMPENSATOR_PARAMETERS) -> list[str]:
+                      parameters: dict[str, float] = COMPENSATOR_PARAMETERS,
+                      full_model_limit: float = LIMIT_FULL_MODEL) -> list[str]:
     """Problems of the NGCompensator run (method 3) against ngfmu.models.compensation."""
     p = DriftParameters(**parameters)
     spec = MODELS["NGCompensator"]
@@ -175,7 +179,7 @@ def check_compensator(result: np.ndarray, inputs: np.ndarray,
         LIMIT_RESIDUAL)
     problems += _compare("NGCompensator", {
         "k_hat against NGDrift's k (great circle)": (great_circle_angle(k_hat, measured), 0.0)},
-        LIMIT_FULL_MODEL)
+        full_model_limit)
     if np.any(result["regime"] != compensation.regime(p)):
         problems.append(f"NGCompensator: regime {sorted(set(result['regime']))} != "
                         f"{compensation.regime(p)}")
@@ -273,8 +277,8 @@ up (same settings, same checks against the scipy reference and
 """
 
 
-def make_case(fmu_dir: Path, parameters: dict[str, float], prefix: str,
-              readme: str) -> dict[str, str] | None:
+def make_case(fmu_dir: Path, parameters: dict[str, float], prefix: str, readme: str,
+              full_model_limit: float) -> dict[str, str] | None:
     """The files of one case (None: a check failed, reported on stderr)."""
     drift = simulate(fmu_dir / "NGDrift.fmu", parameters)
     inputs = np.empty(len(drift), dtype=[("time", float)] + [(n, float) for n in INPUTS])
@@ -284,7 +288,8 @@ def make_case(fmu_dir: Path, parameters: dict[str, float], prefix: str,
     comp = simulate(fmu_dir / "NGCompensator.fmu", parameters, inputs)
 
     print(f"checking {prefix or 'the case'} against the independent computations:")
-    problems = check_drift(drift, parameters) + check_compensator(comp, inputs, parameters)
+    problems = check_drift(drift, parameters) + check_compensator(comp, inputs, parameters,
+                                                                    full_model_limit)
     if problems:
         print("REFUSING to write the references:", *problems, sep="\n  ", file=sys.stderr)
         return None
@@ -308,10 +313,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     files: dict[str, str] = {}
-    for parameters, prefix, readme in (
-            (DRIFT_PARAMETERS, "", readme_text()),
-            (HARMONIC_PARAMETERS, "harmonics/", harmonics_readme_text())):
-        case = make_case(args.fmu_dir, parameters, prefix, readme)
+    for parameters, prefix, readme, limit in (
+            (DRIFT_PARAMETERS, "", readme_text(), LIMIT_FULL_MODEL),
+            (HARMONIC_PARAMETERS, "harmonics/", harmonics_readme_text(),
+             LIMIT_FULL_MODEL_HARMONICS)):
+        case = make_case(args.fmu_dir, parameters, prefix, readme, limit)
         if case is None:
             return 1
         files.update(case)

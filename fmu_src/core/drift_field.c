@@ -77,8 +77,13 @@ void drift_rhs(double tau, const double *k, double *dk_dtau, const void *ctx) {
     const double ux = field->cos_lat * cos(tau), uy = field->cos_lat * sin(tau), uz = field->sin_lat;
     const double x = k[0], y = k[1], z = k[2];
     const double c = x * ux + y * uy + z * uz;
-    const double a = field->m11 - 2.0 * field->m12 * c;
-    const double b = field->m21 - 2.0 * field->m22 * c;
+    double a, b;
+    if (field->n_harmonics <= 2) {
+        a = field->m11 - 2.0 * field->m12 * c;
+        b = field->m21 - 2.0 * field->m22 * c;
+    } else {
+        drift_field_ab(field, c, &a, &b);
+    }
     const double kk = x * x + y * y + z * z;
     dk_dtau[0] = a * (uy * z - uz * y) + b * (ux * kk - x * c);
     dk_dtau[1] = a * (uz * x - ux * z) + b * (uy * kk - y * c);
