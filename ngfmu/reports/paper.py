@@ -298,7 +298,7 @@ def _figure_6(drift: FmuInstance, compensator: FmuInstance, out_dir: Path,
             tracks.append(_Track(f"{METHOD_LABELS[method]}, six harmonics", k_hat,
                                  r["rho_hat"], r["sigma_hat"], style))
             curves.append((METHOD_LABELS[method], np.degrees(err) * 60.0))
-    start = _sphere_point(np.array(FIG6_PARAMETERS["rho0"]), np.array(0.0))
+    start = sphere_point(np.array(FIG6_PARAMETERS["rho0"]), np.array(0.0))
     title = ("Fig. 6: six harmonics, m_1j, m_2j = ±0.05/j (mixed signs), φ = 30°, ρ0 = 50°, "
              "σ0 = 0, 3 days: full model and NGCompensator methods 1, 2, 3")
     _plot_tracks(out_dir / "fig6.png", title, tracks, start,
