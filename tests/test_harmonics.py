@@ -518,12 +518,11 @@ def test_monte_carlo_samples_the_harmonics_and_runs_them(fmu_dir):
     np.testing.assert_array_equal(inputs["sigma0_deg"], two["sigma0_deg"])
     assert np.all(inputs["m_true"][:, ALL_COEFFICIENTS.index("m14")] != 0.0)
     assert abs(inputs["m_true"][:, ALL_COEFFICIENTS.index("m13")] - 0.005).max() < 5e-3
-    runner = mc.BatchRunner(fmu_dir / "NGDrift.fmu", fmu_dir / "NGCompensator.fmu")
+    runner = mc.BatchRunner(mc.Binaries.from_dist(fmu_dir))
     try:
         residual = runner.run(inputs["m_true"], inputs["m_estimate"], scenario.method_value,
                               np.radians(inputs["latitude_deg"]), np.radians(inputs["rho0_deg"]),
-                              np.radians(inputs["sigma0_deg"]), step=scenario.step_s,
-                              n_steps=scenario.n_steps)
+                              np.radians(inputs["sigma0_deg"]), times=np.asarray(scenario.times))
     finally:
         runner.close()
     for j in range(3):

@@ -21,7 +21,7 @@ from ngfmu.cli import main
 from ngfmu.fmu.build import build_batch_runner, build_fmu
 from ngfmu.fmu.variables import DAY, NGCOMPENSATOR, NGDRIFT, RAD_TO_ARCSEC
 from ngfmu.run import montecarlo as mc
-from ngfmu.run.scenario import COEFFICIENTS, ScenarioError, scenario_from_dict
+from ngfmu.run.scenario import ALL_COEFFICIENTS, COEFFICIENTS, ScenarioError, scenario_from_dict
 from ngfmu.run.system import run_driver
 
 SCENARIO = {
@@ -132,8 +132,9 @@ def test_clipped_inputs_are_flagged() -> None:
     config = mc.MonteCarloConfig(seed=1, m_sigma=0.01, calibration_sigma=0.01,
                                  latitude_sigma_deg=5.0, rho0_sigma_deg=5.0)
     inputs = mc.sample_inputs(scenario, config, 0, 400)
-    values = np.column_stack([inputs["m_true"], inputs["m_estimate"], inputs["latitude_deg"],
-                              inputs["rho0_deg"]])
+    absent = np.zeros((len(inputs["run"]), len(ALL_COEFFICIENTS) - len(COEFFICIENTS)))
+    values = np.column_stack([inputs["m_true"], absent, inputs["m_estimate"], absent,
+                              inputs["latitude_deg"], inputs["rho0_deg"]])
     low, high = np.array([mc.VALID_RANGES[name] for name in mc.CLIPPED_INPUTS]).T
     on_bound = (values == low) | (values == high)
     bits = (inputs["clipped"][:, None].astype(int) >> np.arange(len(mc.CLIPPED_INPUTS))) & 1
@@ -143,7 +144,9 @@ def test_clipped_inputs_are_flagged() -> None:
         column = mc.CLIPPED_INPUTS.index(name)
         assert 0.08 < on_bound[:, column].mean() < 0.25, name
     assert not on_bound[:, mc.CLIPPED_INPUTS.index("m12_true")].any()
-    assert mc.clipped_names(0b1000000001) == ["m11_true", "rho0_deg"]
+    assert not on_bound[:, mc.CLIPPED_INPUTS.index("m13_true")].any()  # not sampled: 0
+    assert mc.clipped_names(1 | 1 << mc.CLIPPED_INPUTS.index("rho0_deg")) == [
+        "m11_true", "rho0_deg"]
 
 
 def _reference(scenario, inputs, j, fmu_dir):

@@ -193,7 +193,8 @@ def _defaults_used(data: dict[str, Any], scenario: Scenario) -> tuple[str, ...]:
               "axis": {"rho0_deg": scenario.rho0_deg, "sigma0_deg": scenario.sigma0_deg}}
     used = []
     for table in _LISTED_DEFAULTS:
-        missing = [k for k in _SCHEMA[table] if k not in data.get(table, {})]
+        # the higher harmonics default to 0, the model without them: not worth a note
+        missing = [k for k in _SCHEMA[table] if k not in data.get(table, {}) and k not in HARMONICS]
         if missing:
             used.append(f"[{table}] " + ", ".join(f"{k} = {values[table][k]:g}"
                                                  for k in missing))
