@@ -53,15 +53,20 @@ void drift_up(const DriftField *field, double tau, double up[3]) {
     up[2] = field->sin_lat;
 }
 
+/* A(c) and B(c): the two-harmonic formula (the bits of the original model), else Clenshaw. */
+static void torque_factors(const DriftField *field, double c, double *a, double *b) {
+    if (field->n_harmonics <= 2) {
+        *a = field->m11 - 2.0 * field->m12 * c;
+        *b = field->m21 - 2.0 * field->m22 * c;
+    } else {
+        drift_field_ab(field, c, a, b);
+    }
+}
+
 void drift_torque(const DriftField *field, const double up[3], const double k[3], double m[3]) {
     const double c = k[0] * up[0] + k[1] * up[1] + k[2] * up[2];
     double a, b;
-    if (field->n_harmonics <= 2) {
-        a = field->m11 - 2.0 * field->m12 * c;
-        b = field->m21 - 2.0 * field->m22 * c;
-    } else {
-        drift_field_ab(field, c, &a, &b);
-    }
+    torque_factors(field, c, &a, &b);
     const double up_x_k[3] = {up[1] * k[2] - up[2] * k[1], up[2] * k[0] - up[0] * k[2],
                               up[0] * k[1] - up[1] * k[0]};
     /* up |k|^2 - k c = k x (up x k) equals up - k c on the sphere and stays tangent off it:
@@ -78,12 +83,7 @@ void drift_rhs(double tau, const double *k, double *dk_dtau, const void *ctx) {
     const double x = k[0], y = k[1], z = k[2];
     const double c = x * ux + y * uy + z * uz;
     double a, b;
-    if (field->n_harmonics <= 2) {
-        a = field->m11 - 2.0 * field->m12 * c;
-        b = field->m21 - 2.0 * field->m22 * c;
-    } else {
-        drift_field_ab(field, c, &a, &b);
-    }
+    torque_factors(field, c, &a, &b);
     const double kk = x * x + y * y + z * z;
     dk_dtau[0] = a * (uy * z - uz * y) + b * (ux * kk - x * c);
     dk_dtau[1] = a * (uz * x - ux * z) + b * (uy * kk - y * c);

@@ -3,6 +3,7 @@
 #include <stdio.h>
 
 #include "fmu_model.h"
+#include "ngdrift_field.h"
 
 static void write_axis(ModelValues *v, const AxisSample *a) {
     v->real[R_k_x] = a->k[0];
@@ -17,7 +18,7 @@ static void write_geometry(ModelValues *v, const AxisSample *a) {
     v->real[R_drift_angle] = a->drift_angle;
 }
 
-static void field_from_values(const ModelValues *v, DriftField *field) {
+void ngdrift_field_from_values(const ModelValues *v, DriftField *field) {
     const double m1[DRIFT_HARMONICS] = {v->real[R_m11], v->real[R_m12], v->real[R_m13],
                                         v->real[R_m14], v->real[R_m15], v->real[R_m16]};
     const double m2[DRIFT_HARMONICS] = {v->real[R_m21], v->real[R_m22], v->real[R_m23],
@@ -54,7 +55,7 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
     state->start_time = start_time;
     state->geometry_stale = 0;
     DriftField field;
-    field_from_values(values, &field);
+    ngdrift_field_from_values(values, &field);
     Dop853Status status = drift_propagator_init(&state->propagator, &field, values->real[R_rho0],
                                                 values->real[R_sigma0], tol);
     if (status != DOP853_OK) {

@@ -3,15 +3,7 @@
 
 #include "drift_jacobian.h"
 #include "fmu_model.h"
-
-static void field_of(const ModelValues *v, DriftField *field) {
-    const double m1[DRIFT_HARMONICS] = {v->real[R_m11], v->real[R_m12], v->real[R_m13],
-                                        v->real[R_m14], v->real[R_m15], v->real[R_m16]};
-    const double m2[DRIFT_HARMONICS] = {v->real[R_m21], v->real[R_m22], v->real[R_m23],
-                                        v->real[R_m24], v->real[R_m25], v->real[R_m26]};
-    drift_field_init(field, v->real[R_m11], v->real[R_m12], v->real[R_m21], v->real[R_m22], v->real[R_latitude]);
-    drift_field_set_harmonics(field, m1, m2);
-}
+#include "ngdrift_field.h"
 
 static void state_of(const ModelValues *v, double k[3]) {
     k[0] = v->real[R_k_x];
@@ -31,7 +23,7 @@ ModelStatus model_me_initialize(ModelState *state, ModelValues *values, const Mo
 
 void model_derivatives(ModelValues *values, double time, double start_time) {
     DriftField field;
-    field_of(values, &field);
+    ngdrift_field_from_values(values, &field);
     double up[3], k[3], m[3];
     up_at(values, &field, time, start_time, up);
     state_of(values, k);
@@ -81,7 +73,7 @@ int model_directional_derivative(const ModelValues *values, double time, double 
     case VR_der_k_y:
     case VR_der_k_z: {
         DriftField field;
-        field_of(values, &field);
+        ngdrift_field_from_values(values, &field);
         double up[3], jv[3];
         up_at(values, &field, time, start_time, up);
         drift_torque_jacobian_apply(&field, up, k, v, jv);
