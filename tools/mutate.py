@@ -47,6 +47,9 @@ TESTS = (
     "tests/test_fmu_accuracy.py",
     "tests/test_paper.py",
     "tests/test_bench.py::test_compensator_cost_driver_runs_every_method",
+    "tests/test_harmonics.py::test_ngdrift_with_six_harmonics_matches_scipy_over_30_days",
+    "tests/test_harmonics.py::test_compensator_error_order_against_ngdrift",
+    "tests/test_model_exchange.py::test_directional_derivatives_agree_with_finite_differences",
 )
 
 IGNORED = shutil.ignore_patterns(".venv", ".git", "dist", "out", "__pycache__",
@@ -147,6 +150,18 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the full model (C drift field): m21 - 2 m22 cos(gamma) -> m21 + 2 m22 cos(gamma)",
              (("fmu_src/core/drift_field.c", "field->m21 - 2.0 * field->m22 * c",
                "field->m21 + 2.0 * field->m22 * c"),)),
+    Mutation("drift-field-two-harmonics-only",
+             "the full model keeps the two-harmonic formula whatever the higher harmonics",
+             (("fmu_src/core/drift_field.c", "if (field->n_harmonics <= 2) {",
+               "if (field->n_harmonics <= DRIFT_HARMONICS) {"),)),
+    Mutation("clenshaw-sign",
+             "Clenshaw's recurrence of A, B: b_j = x_j + 2c b_{j+1} - b_{j+2} -> + b_{j+2}",
+             (("fmu_src/core/drift_field.c", "const double a0 = field->alpha[j] + two_c * a1 - a2;",
+               "const double a0 = field->alpha[j] + two_c * a1 + a2;"),)),
+    Mutation("jacobian-chebyshev-derivative",
+             "the Jacobian's U_{j+1}' = 2 U_j + 2c U_j' - U_{j-1}' loses the factor 2 of U_j",
+             (("fmu_src/core/drift_jacobian.c", "du_next = 2.0 * u + 2.0 * c * du - du_prev",
+               "du_next = u + 2.0 * c * du - du_prev"),)),
 )
 
 
