@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -38,7 +39,7 @@ from ngfmu.fmu.variables import AXIS, RAD_TO_ARCSEC
 from ngfmu.models.reference import great_circle_angle
 from ngfmu.plots.sphere import time_unit
 from ngfmu.run.scenario import Scenario, load_scenario
-from ngfmu.run.system import run_driver
+from ngfmu.run.system import driver_chunks, run_driver
 
 __all__ = ["MOVING_METHODS", "STEP_LADDER_S", "Case", "StepMeasurement", "moving_check",
            "needed_step", "report_lines", "step_errors"]
@@ -139,19 +140,21 @@ def _axis_on_grid(result: np.ndarray, grid_s: float) -> np.ndarray:
 
 
 def drift_axis(scenario: Scenario, fmu_dir: str | Path, step_s: float,
-               input_derivatives: int, grid_s: float = GRID_S) -> np.ndarray:
+               input_derivatives: int, grid_s: float = GRID_S,
+               progress: bool = False) -> np.ndarray:
     """NGDrift's axis every ``grid_s`` seconds, fed by the vehicle of ``scenario`` at a
     communication step of ``step_s`` with input derivatives up to ``input_derivatives``
     (the driver engine; the compensator runs method ``none``, which costs nothing)."""
     run = replace(scenario, step_s=step_s, engine="driver", method="none")
-    return _axis_on_grid(run_driver(run, fmu_dir, input_derivatives=input_derivatives),
-                         grid_s)
+    # Chunk by chunk, keeping only the grid's rows: ten days at 0.1 s are 8.6e6 rows.
+    return np.concatenate([_axis_on_grid(chunk, grid_s) for chunk in driver_chunks(
+        run, fmu_dir, progress=progress, input_derivatives=input_derivatives)])
 
 
 def step_errors(scenario: Scenario, fmu_dir: str | Path, input_derivatives: int,
                 reference: np.ndarray, steps_s: Sequence[float] = STEP_LADDER_S,
                 target_arcsec: float = TARGET_ARCSEC, run_s: float | None = None,
-                reference_arcsec: float = 0.0) -> StepMeasurement:
+                reference_arcsec: float = 0.0, progress: bool = False) -> StepMeasurement:
     """The max error (arc-seconds) of NGDrift's axis against ``reference`` (its axis every
     :data:`GRID_S`, e.g. from :func:`drift_axis` at a much smaller step with second
     derivatives) for each step of ``steps_s``, over ``scenario``'s run; ``run_s`` is the
@@ -160,7 +163,8 @@ def step_errors(scenario: Scenario, fmu_dir: str | Path, input_derivatives: int,
     errors, half = [], []
     middle = (len(reference) - 1) // 2
     for step in steps_s:
-        angle = great_circle_angle(drift_axis(scenario, fmu_dir, step, input_derivatives),
+        angle = great_circle_angle(drift_axis(scenario, fmu_dir, step, input_derivatives,
+                                              progress=progress),
                                    reference) * RAD_TO_ARCSEC
         errors.append(float(np.max(angle)))
         half.append(float(np.max(angle[: middle + 1])))
@@ -171,7 +175,7 @@ def step_errors(scenario: Scenario, fmu_dir: str | Path, input_derivatives: int,
 
 def needed_step(scenario: Scenario, fmu_dir: str | Path, days: float | None = None,
                 reference_step_s: float = 0.1, steps_s: Sequence[float] = STEP_LADDER_S,
-                target_arcsec: float = TARGET_ARCSEC
+                target_arcsec: float = TARGET_ARCSEC, progress: bool = False
                 ) -> tuple[StepMeasurement, StepMeasurement, float]:
     """Measure the communication step ``scenario`` needs for ``target_arcsec`` over its
     run, with second-order input derivatives and without any, over ``days`` (default: the
@@ -186,12 +190,13 @@ def needed_step(scenario: Scenario, fmu_dir: str | Path, days: float | None = No
             scenario.stop_time < 2 * GRID_S:
         raise UserError(f"the horizon ({scenario.stop_time:g} s) must be a multiple of "
                         f"{GRID_S:g} s, at least two")
-    reference = drift_axis(scenario, fmu_dir, reference_step_s, 2)
-    coarser = drift_axis(scenario, fmu_dir, 2 * reference_step_s, 2)
+    reference = drift_axis(scenario, fmu_dir, reference_step_s, 2, progress=progress)
+    coarser = drift_axis(scenario, fmu_dir, 2 * reference_step_s, 2, progress=progress)
     own = float(np.max(great_circle_angle(reference, coarser))) * RAD_TO_ARCSEC
     with_derivatives = step_errors(scenario, fmu_dir, 2, reference, steps_s, target_arcsec,
-                                   run_s, own)
-    held = step_errors(scenario, fmu_dir, 0, reference, steps_s, target_arcsec, run_s, own)
+                                   run_s, own, progress)
+    held = step_errors(scenario, fmu_dir, 0, reference, steps_s, target_arcsec, run_s, own,
+                       progress)
     return with_derivatives, held, own
 
 
@@ -429,7 +434,7 @@ def run(args: argparse.Namespace) -> int:
         if not (step > 0 and abs(GRID_S / step - round(GRID_S / step)) < 1e-9):
             raise UserError(f"--steps {step:g}: each step must divide {GRID_S:g} s")
     measured = needed_step(scenario, args.dist, args.days, args.reference_step, args.steps,
-                           args.target_arcsec)
+                           args.target_arcsec, progress=sys.stderr.isatty())
     with_derivatives, held, own = measured
     print(f"{scenario.name}: NGDrift's axis over {_span(with_derivatives.horizon_s)} against "
           f"a run at {args.reference_step:g} s with input derivatives (its own error <= "
