@@ -11,6 +11,7 @@ import pytest
 
 from ngfmu.fmu.variables import MODELS
 from ngfmu.run.driver import FmuInstance
+from ngfmu.run.simulation import ParameterError, check_parameters
 
 
 @pytest.fixture(scope="module", params=sorted(MODELS))
@@ -136,3 +137,24 @@ def test_default_experiment_and_units(fmu):
     assert {d.name: d.factor for d in units["rad/s"].displayUnits}["deg/h"] == pytest.approx(
         3600 * 180 / math.pi)
     assert description.generationTool.startswith("ngfmu")
+
+
+def test_python_checker_states_the_binarys_range(fmu):
+    # ngfmu's own parameter check (simulate, the CLI) and the C setters are separate
+    # implementations of the same table: for a value just outside each bound both must name
+    # the same valid range.
+    spec = MODELS[fmu.stem]
+    for v in xml_variables(fmu):
+        var = spec.variable(v.name)
+        if v.causality != "parameter" or v.type != "Real" or \
+                (var.minimum is None and var.maximum is None and not var.positive):
+            continue
+        outside = (var.maximum * (1 + 1e-9) + 1e-9) if var.maximum is not None else -1.0
+        with pytest.raises(ParameterError) as raised:
+            check_parameters(spec, {v.name: outside})
+        with FmuInstance(fmu) as inst:
+            with pytest.raises(fmpy.fmi1.FMICallException):
+                inst.slave.setReal([v.valueReference], [outside])
+            logged = inst.log[-1].message
+        stated = str(raised.value).split("valid range ", 1)[1]
+        assert f"valid range {stated}" in logged, (v.name, stated, logged)

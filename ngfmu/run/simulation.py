@@ -12,7 +12,7 @@ import fmpy.model_description
 import numpy as np
 
 from ngfmu.errors import UserError
-from ngfmu.fmu.variables import DAY, MODELS, ModelSpec
+from ngfmu.fmu.variables import DAY, MODELS, ModelSpec, Variable
 from ngfmu.run import stream
 
 
@@ -63,6 +63,28 @@ def csv_units(spec: ModelSpec) -> dict[str, str | None]:
     return {"time": "s", **{v.name: v.unit for v in spec.variables}}
 
 
+def _shortest(x: float) -> str:
+    """The shortest %g text that reads back as ``x``, as the FMUs' messages print it."""
+    for digits in (15, 16):
+        text = f"{x:.{digits}g}"
+        if float(text) == x:
+            return text
+    return f"{x:.17g}"
+
+
+def valid_range(var: Variable) -> str:
+    """The valid range of ``var`` as the FMUs' setters state it: ``[lo, hi]``, or
+    ``(0, hi]`` for a positive parameter (an open end is ``-inf`` / ``+inf``)."""
+    low = "-inf" if var.minimum is None else _shortest(var.minimum)
+    high = "+inf" if var.maximum is None else _shortest(var.maximum)
+    if var.positive:
+        return f"(0, {high}]"
+    if var.type == "Real":
+        return f"[{low}, {high}]"
+    return (f"[{-2147483648 if var.minimum is None else var.minimum:.0f}, "
+            f"{2147483647 if var.maximum is None else var.maximum:.0f}]")
+
+
 def check_parameters(spec: ModelSpec, parameters: Mapping[str, float]) -> dict[str, float]:
     """Check names and ranges of ``parameters`` as the FMU's setters would.
 
@@ -81,9 +103,8 @@ def check_parameters(spec: ModelSpec, parameters: Mapping[str, float]) -> dict[s
         low = -math.inf if var.minimum is None else var.minimum
         high = math.inf if var.maximum is None else var.maximum
         if not math.isfinite(number) or not low <= number <= high or (var.positive and number <= 0):
-            valid = "(0, inf)" if var.positive else f"[{low}, {high}]"
-            raise ParameterError(f"{name} = {number} is outside its valid range {valid}"
-                                 + (f" {var.unit}" if var.unit else ""))
+            raise ParameterError(f"{name} = {number} is outside its valid range "
+                                 f"{valid_range(var)}" + (f" {var.unit}" if var.unit else ""))
         checked[name] = number
     return checked
 
