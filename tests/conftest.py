@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+from filelock import FileLock
 
 from ngfmu.fmu.build import build_all
 
@@ -13,10 +14,23 @@ from ngfmu.fmu.build import build_all
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A folder with every FMU of the project, freshly built (without the win64 and
-    darwin64 cross-builds when NGFMU_TEST_CROSS=0, as tools/mutate.py runs the tests)."""
-    dist = tmp_path_factory.mktemp("dist")
-    build_all(dist, cross=os.environ.get("NGFMU_TEST_CROSS", "1") != "0")
-    return dist
+    darwin64 cross-builds when NGFMU_TEST_CROSS=0, as tools/mutate.py runs the tests).
+
+    Under pytest-xdist the workers share one build: the first to come builds it under a
+    file lock in the run's common temporary folder, the others wait and reuse it."""
+    cross = os.environ.get("NGFMU_TEST_CROSS", "1") != "0"
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        dist = tmp_path_factory.mktemp("dist")
+        build_all(dist, cross=cross)
+        return dist
+    shared = tmp_path_factory.getbasetemp().parent / "dist"
+    with FileLock(str(shared) + ".lock"):
+        done = shared / ".built"
+        if not done.is_file():
+            shared.mkdir(exist_ok=True)
+            build_all(shared, cross=cross)
+            done.touch()
+    return shared
 
 
 @pytest.fixture(scope="session")
