@@ -186,6 +186,44 @@ Dop853Status drift_propagator_set_field(DriftPropagator *p, const DriftField *fi
     return DOP853_OK;
 }
 
+static int force_usable(const double f[3]) {
+    const double r = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    return isfinite(r) && r > 0;
+}
+
+Dop853Status drift_propagator_force_segment(DriftPropagator *p, const DriftForceSegment *segment, char *note,
+                                            size_t size) {
+    const DriftForceSegment *s = segment;
+    const double rate = s->earth_rate;
+    double poly[3][3];
+    for (int i = 0; i < 3; i++) {
+        poly[0][i] = s->f[i];
+        poly[1][i] = s->rate[0][i] / rate;
+        poly[2][i] = s->rate[1][i] / (rate * rate);
+    }
+    DriftField field = p->field;
+    drift_field_set_force(&field, s->g_ref, s->exponent, s->tau0, (const double(*)[3])poly);
+    const double taus[3] = {s->tau0, 0.5 * (s->tau0 + s->tau_end), s->tau_end};
+    const double times[3] = {s->t0, 0.5 * (s->t0 + s->t_end), s->t_end};
+    if (size > 0) note[0] = '\0';
+    for (int j = 0; j < 3; j++) {
+        double f[3];
+        drift_specific_force(&field, taus[j], f);
+        if (force_usable(f)) continue;
+        snprintf(note, size,
+                 "the specific force (with its derivatives) is (%g, %g, %g) m/s2 at t = %.17g s, but the moving "
+                 "base needs it non-zero and finite (free fall is outside the model)",
+                 f[0], f[1], f[2], times[j]);
+        return DOP853_BAD_ARGUMENT;
+    }
+    if (drift_propagator_set_field(p, &field) != DOP853_OK) {
+        snprintf(note, size, "the integrator is not at the communication point t = %.17g s", s->t0);
+        return DOP853_BAD_ARGUMENT;
+    }
+    drift_propagator_set_stop(p, s->tau_end);
+    return DOP853_OK;
+}
+
 Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out) {
     if (!isfinite(tau) || tau > p->ode.t_stop || tau < p->field_since) return DOP853_BAD_ARGUMENT;
     if (tau - p->ode.t > DRIFT_MAX_STEPS_PER_SAMPLE * DRIFT_MAX_STEP) return DOP853_TOO_MANY_STEPS;

@@ -84,6 +84,26 @@ Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample 
 void drift_propagator_set_stop(DriftPropagator *p, double tau_stop);
 /* DOP853_BAD_ARGUMENT unless the integrator stands at a stop (or has not stepped). */
 Dop853Status drift_propagator_set_field(DriftPropagator *p, const DriftField *field);
+/* base = moving (moving-base.md): one field segment of the specific force from what a
+ * navigation system gives at the segment's start, the force f (m/s^2, frame xi) and its
+ * time derivatives rate[0] = df/dt (m/s^3) and rate[1] = d2f/dt2 (m/s^4) (0: f holds), over
+ * [tau0, tau_end], the same instants t0 and t_end in s. */
+typedef struct {
+    double f[3];
+    double rate[2][3];
+    double g_ref, exponent;  /* m/s^2 (> 0), force_exponent */
+    double earth_rate;       /* rad/s: d/dtau = (d/dt) / earth_rate */
+    double tau0, tau_end, t0, t_end;
+} DriftForceSegment;
+
+/* Makes the segment p's field, f(tau) = f + f' d + f'' d^2/2 with d = tau - tau0 and the
+ * derivatives per tau, and stops the integrator at tau_end (it must stand at tau0: at a
+ * stop, or not yet stepped). The force must be non-zero and finite at tau0, the middle
+ * and tau_end: otherwise p is left as it was and the result is DOP853_BAD_ARGUMENT with
+ * note (size bytes) saying what f is and at which t (s); likewise when the integrator is
+ * not at a stop. On success note is the empty string. */
+Dop853Status drift_propagator_force_segment(DriftPropagator *p, const DriftForceSegment *segment, char *note,
+                                            size_t size);
 /* sin x and cos x for |x| <= 1 by their Taylor polynomials, to rounding, with as few terms
  * as |x| allows (how the propagator computes the vertical at the nodes of a step). */
 void drift_sincos_small(double x, double *sin_x, double *cos_x);

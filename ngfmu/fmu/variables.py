@@ -394,7 +394,8 @@ _MEASURED_NAMES = tuple(v.name for v in MEASURED_AXIS)
 COMPENSATOR_BASE = Variable(
     "base", "Enumeration", "parameter", "fixed",
     "What carries the gyro: 0 fixed (a site at the latitude), 1 moving (a vehicle: numerical "
-    "integrates the full model along the measured f_x, f_y, f_z held over each step; first, "
+    "integrates the full model along the measured f_x, f_y, f_z, held over each step or the "
+    "quadratic of their input derivatives; first, "
     "improved and second average over the turn of the vertical of nav_latitude, "
     "nav_longitude, tilted by the Coriolis and transport terms of the position's rates, with "
     "the coefficients times r s (r = U/(U + lambda'), s the torque's scale), and neglect the "
@@ -409,7 +410,9 @@ COMPENSATOR_MOVING_BASE = (
                f"Specific force measured by the navigation system, component along xi{i + 1} "
                "(inertial frame; used only when base = moving: the vertical of numerical, "
                "and the torque's scale (|f|/g_ref)^force_exponent of every method). Held over "
-               "a communication step; a zero force is refused at fmi2DoStep",
+               "a communication step, or for numerical the quadratic of its derivatives of "
+               "orders 1 and 2 (fmi2SetRealInputDerivatives); a zero force is refused at "
+               "fmi2DoStep",
                start=start, unit="m/s2")
       for i, (axis, start) in enumerate(zip("xyz", _START_FORCE, strict=True))),
     Variable("nav_latitude", "Real", "input", "continuous",
@@ -477,6 +480,7 @@ NGCOMPENSATOR = ModelSpec(
     model_exchange="Co-Simulation only: the closed-form methods (none, first, improved) have "
     "no continuous states, and the states of second and numerical would change with the "
     "method parameter, so one fixed state vector cannot describe all methods",
+    max_input_derivative_order=2,
 )
 
 AXIS = ("k_x", "k_y", "k_z")

@@ -23,6 +23,9 @@ typedef struct {
     int have_previous;            /* the inputs of an earlier communication point are known */
     double tau_previous, latitude_previous, longitude_previous;
     MovingCompensator moving_methods; /* methods 1, 2, 3 */
+    /* fmi2SetRealInputDerivatives: d/dt (per s) and d2/dt2 (per s^2) of f_x, f_y, f_z,
+     * nav_latitude, nav_longitude at tau_now, for the next step only (0: the inputs hold) */
+    double input_rate[2][5];
 } ModelState;
 
 #endif

@@ -160,8 +160,38 @@ static ModelStatus moving_initialize(ModelState *state, ModelValues *values, con
     return MODEL_OK;
 }
 
-/* One step on the moving base: the inputs of the current communication point hold over it. */
-static ModelStatus moving_do_step(ModelState *state, ModelValues *values, double tau, double k[3],
+/* The inputs whose time derivatives the model keeps, in input_rate's column order. */
+static const int RATED_INPUTS[5] = {VR_f_x, VR_f_y, VR_f_z, VR_nav_latitude, VR_nav_longitude};
+
+/* numerical's field segment over the step, as NGDrift's: f the quadratic of the inputs f and
+ * their derivatives set at this communication point (held without them). */
+static ModelStatus numerical_segment(ModelState *state, const double f[3], double tau, double t_end,
+                                     const ModelEnv *env) {
+    DriftForceSegment segment;
+    for (int i = 0; i < 3; i++) {
+        segment.f[i] = f[i];
+        segment.rate[0][i] = state->input_rate[0][i];
+        segment.rate[1][i] = state->input_rate[1][i];
+    }
+    segment.g_ref = state->g_ref;
+    segment.exponent = state->force_exponent;
+    segment.earth_rate = state->earth_rate;
+    segment.tau0 = state->tau_now;
+    segment.tau_end = tau;
+    segment.t0 = state->start_time + state->tau_now / state->earth_rate;
+    segment.t_end = t_end;
+    char note[300];
+    if (drift_propagator_force_segment(&state->numerical, &segment, note, sizeof note) == DOP853_OK)
+        return MODEL_OK;
+    char text[360];
+    snprintf(text, sizeof text, "fmi2DoStep: base = moving, inputs f_x, f_y, f_z: %s", note);
+    env->log(env, MODEL_LOG_ERROR, text);
+    return MODEL_ERROR;
+}
+
+/* One step on the moving base: the inputs of the current communication point hold over it,
+ * or (numerical) f follows their derivatives. */
+static ModelStatus moving_do_step(ModelState *state, ModelValues *values, double tau, double t_end, double k[3],
                                   double *sigma, Dop853Status *status, const ModelEnv *env) {
     const char *function = "fmi2DoStep";
     double f[3], magnitude;
@@ -171,12 +201,7 @@ static ModelStatus moving_do_step(ModelState *state, ModelValues *values, double
     }
     if (!read_force(values, f, &magnitude, function, env)) return MODEL_ERROR;
     if (state->method == COMPENSATIONMETHOD_NUMERICAL) {
-        DriftField field = state->numerical.field;
-        const double poly[3][3] = {{f[0], f[1], f[2]}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}};
-        drift_field_set_force(&field, state->g_ref, state->force_exponent, state->tau_now, poly);
-        *status = drift_propagator_set_field(&state->numerical, &field);
-        if (*status != DOP853_OK) return MODEL_OK;
-        drift_propagator_set_stop(&state->numerical, tau);
+        if (numerical_segment(state, f, tau, t_end, env) != MODEL_OK) return MODEL_ERROR;
         AxisSample a;
         *status = drift_propagator_sample(&state->numerical, tau, &a);
         if (*status == DOP853_OK) drift_sample_geometry(&a);
@@ -304,8 +329,9 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
     Dop853Status status = DOP853_OK;
     if (!state->moving)
         status = fixed_do_step(state, tau, t_end, k, &sigma, env);
-    else if (moving_do_step(state, values, tau, k, &sigma, &status, env) == MODEL_ERROR)
+    else if (moving_do_step(state, values, tau, t_end, k, &sigma, &status, env) == MODEL_ERROR)
         return MODEL_ERROR;
+    for (int i = 0; i < 5; i++) state->input_rate[0][i] = state->input_rate[1][i] = 0.0; /* this step only */
     if (status != DOP853_OK) {
         char text[256];
         snprintf(text, sizeof text, "fmi2DoStep: prediction at t = %.17g s failed (method %d): %s", t_end,
@@ -338,5 +364,15 @@ ModelStatus model_update_outputs(ModelState *state, ModelValues *values, const M
     /* the inputs are the measurement at the current communication point: the residual
      * follows them when it is read */
     state->derived_stale = 1;
+    return MODEL_OK;
+}
+
+ModelStatus model_set_input_derivative(ModelState *state, int input_vr, int order, double value,
+                                       const ModelEnv *env) {
+    (void)env;
+    if (order < 1 || order > 2) return MODEL_ERROR; /* the layer checked it */
+    for (int i = 0; i < 5; i++)
+        if (input_vr == RATED_INPUTS[i]) state->input_rate[order - 1][i] = value;
+    /* k_meas: the measurement is compared with the prediction at its own instant only */
     return MODEL_OK;
 }

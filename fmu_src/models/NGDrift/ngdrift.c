@@ -78,50 +78,31 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
 
 static const int FORCE_SLOTS[3] = {R_f_x, R_f_y, R_f_z};
 
-static int force_usable(const double f[3]) {
-    const double r = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
-    return isfinite(r) && r > 0;
-}
-
-/* Refuses a specific force that is zero (or not finite) at tau of the segment. */
-static ModelStatus check_force(const DriftField *field, double tau, double t, const ModelEnv *env) {
-    double f[3];
-    drift_specific_force(field, tau, f);
-    if (force_usable(f)) return MODEL_OK;
-    char text[360];
-    snprintf(text, sizeof text, "fmi2DoStep: base = moving needs a non-zero finite specific force, but the inputs "
-             "f_x, f_y, f_z (with their derivatives) give (%g, %g, %g) m/s2 at t = %.17g s (free fall is outside "
-             "the model)", f[0], f[1], f[2], t);
-    env->log(env, MODEL_LOG_ERROR, text);
-    return MODEL_ERROR;
-}
-
-/* The field segment over [tau_now, tau_end]: f(tau) = f + f' d + f'' d^2/2, d = tau - tau_now,
- * the derivatives with respect to tau (d/dtau = d/dt / U); the integrator stops at tau_end. */
+/* The field segment over [tau_now, tau_end]: f the quadratic of the inputs and their
+ * derivatives (the core's drift_propagator_force_segment); the integrator stops at tau_end. */
 static ModelStatus begin_moving_segment(ModelState *state, const ModelValues *v, double tau_end, double t_end,
                                         const ModelEnv *env) {
-    const double rate = state->earth_rate;
-    double poly[3][3];
+    DriftForceSegment segment;
     for (int i = 0; i < 3; i++) {
-        poly[0][i] = v->real[FORCE_SLOTS[i]];
-        poly[1][i] = state->force_rate[0][i] / rate;
-        poly[2][i] = state->force_rate[1][i] / (rate * rate);
+        segment.f[i] = v->real[FORCE_SLOTS[i]];
+        segment.rate[0][i] = state->force_rate[0][i];
+        segment.rate[1][i] = state->force_rate[1][i];
         state->force_rate[0][i] = state->force_rate[1][i] = 0.0; /* valid for this step only */
     }
-    DriftField field = state->propagator.field;
-    drift_field_set_force(&field, v->real[R_g_ref], v->real[R_force_exponent], state->tau_now,
-                          (const double(*)[3])poly);
-    const double t_now = state->start_time + state->tau_now / rate;
-    if (check_force(&field, state->tau_now, t_now, env) != MODEL_OK ||
-        check_force(&field, 0.5 * (state->tau_now + tau_end), 0.5 * (t_now + t_end), env) != MODEL_OK ||
-        check_force(&field, tau_end, t_end, env) != MODEL_OK)
-        return MODEL_ERROR;
-    if (drift_propagator_set_field(&state->propagator, &field) != DOP853_OK) {
-        env->log(env, MODEL_LOG_ERROR, "fmi2DoStep: the integrator is not at the communication point");
-        return MODEL_ERROR;
-    }
-    drift_propagator_set_stop(&state->propagator, tau_end);
-    return MODEL_OK;
+    segment.g_ref = v->real[R_g_ref];
+    segment.exponent = v->real[R_force_exponent];
+    segment.earth_rate = state->earth_rate;
+    segment.tau0 = state->tau_now;
+    segment.tau_end = tau_end;
+    segment.t0 = state->start_time + state->tau_now / state->earth_rate;
+    segment.t_end = t_end;
+    char note[300];
+    if (drift_propagator_force_segment(&state->propagator, &segment, note, sizeof note) == DOP853_OK)
+        return MODEL_OK;
+    char text[360];
+    snprintf(text, sizeof text, "fmi2DoStep: base = moving, inputs f_x, f_y, f_z: %s", note);
+    env->log(env, MODEL_LOG_ERROR, text);
+    return MODEL_ERROR;
 }
 
 ModelStatus model_set_input_derivative(ModelState *state, int input_vr, int order, double value,
