@@ -13,7 +13,9 @@ All builds use the project's strict warning flags (``-Werror``).
 
 The second harness tests/c/test_me_fmi3_ngdrift.c holds both generic layers (FMI 2.0 and
 FMI 3.0) and drives Model Exchange and the FMI 3.0 edition; it is built plain and under
-ASan + UBSan.
+ASan + UBSan. tests/c/test_fmi2_ngcompensator.c drives NGCompensator's input derivatives
+(numerical on a moving base, FMU state with derivatives pending, two instances, the
+refusals of fmi2SetRealInputDerivatives), plain and under ASan + UBSan.
 """
 
 from __future__ import annotations
@@ -37,11 +39,12 @@ from ngfmu.fmu.compiler import (
     fmi_headers_dir,
     sanitizers_unavailable,
 )
-from ngfmu.fmu.variables import NGDRIFT, NGSYSTEM
+from ngfmu.fmu.variables import NGCOMPENSATOR, NGDRIFT, NGSYSTEM
 
 HARNESS = Path(__file__).resolve().parent / "c" / "test_fmi2_ngdrift.c"
 ME_FMI3_HARNESS = Path(__file__).resolve().parent / "c" / "test_me_fmi3_ngdrift.c"
 SYSTEM_HARNESS = HARNESS.with_name("test_fmi2_ngsystem.c")
+COMPENSATOR_HARNESS = HARNESS.with_name("test_fmi2_ngcompensator.c")
 BASE_FLAGS = ("-std=c99", "-g", "-pthread")
 SUMMARY = re.compile(r"(\d+) passed, (\d+) failed")
 RUN_TIMEOUT = 300  # seconds; a hang is a failure, not a stuck test session
@@ -81,6 +84,12 @@ def staged_both(tmp_path_factory: pytest.TempPathFactory) -> Staged:
 def system_staged(tmp_path_factory: pytest.TempPathFactory) -> Staged:
     directory = tmp_path_factory.mktemp("ngsystem-sources")
     return Staged(directory, tuple(stage_sources(NGSYSTEM, directory)))
+
+
+@pytest.fixture(scope="module")
+def compensator_staged(tmp_path_factory: pytest.TempPathFactory) -> Staged:
+    directory = tmp_path_factory.mktemp("ngcompensator-sources")
+    return Staged(directory, tuple(stage_sources(NGCOMPENSATOR, directory)))
 
 
 def build(staged: Staged, flags: Sequence[str], output: Path, harness: Path = HARNESS) -> Path:
@@ -153,6 +162,17 @@ def test_system_harness(system_staged: Staged, tmp_path: Path, flags: tuple[str,
     assert n >= 45, result.stdout
     for group in ("parameters", "coupling", "failure", "state", "threads"):
         assert f"# {group}\n" in result.stdout, group
+    assert "Sanitizer" not in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize("flags", [("-O2",), ("-O1", *SANITIZERS)], ids=["plain", "asan-ubsan"])
+def test_compensator_harness(compensator_staged: Staged, tmp_path: Path, flags: tuple[str, ...]):
+    if "-O1" in flags and (reason := sanitizers_unavailable(tmp_path)) is not None:
+        pytest.skip(reason)
+    binary = build(compensator_staged, flags, tmp_path / "compensator_harness", COMPENSATOR_HARNESS)
+    result = run([str(binary)])
+    n = assert_all_passed(result, " ".join(flags))
+    assert n >= 60, result.stdout
     assert "Sanitizer" not in result.stderr, result.stderr
 
 

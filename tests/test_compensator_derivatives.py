@@ -256,28 +256,6 @@ def test_derivatives_after_terminate_are_refused(fmu_dir):
                "fmi2SetRealInputDerivatives", "illegal call sequence", terminate=True)
 
 
-def test_a_refused_entry_leaves_the_others_unset(fmu_dir):
-    """Every entry is checked before any is used: a call refused for its last entry sets
-    nothing, so the step holds f."""
-    def k_hat(refused_call: bool) -> list[float]:
-        with FmuInstance(fmu_dir / "NGCompensator.fmu") as inst:
-            inst.set_parameters({**GYRO, "method": NUMERICAL})
-            slave = inst.slave
-            slave.setupExperiment(startTime=0.0)
-            slave.enterInitializationMode()
-            slave.exitInitializationMode()
-            f_vrs = inst.value_references(FORCE)
-            f, df, _ = moving_force(0.0)
-            slave.setReal(f_vrs, f)
-            if refused_call:
-                with pytest.raises(FMICallException):
-                    slave.setRealInputDerivatives(f_vrs, [1, 1, 3], df)
-            slave.doStep(0.0, 3600.0)
-            return slave.getReal(inst.value_references(["k_hat_x", "k_hat_y", "k_hat_z"]))
-
-    assert k_hat(False) == k_hat(True)
-
-
 def test_a_force_through_zero_within_the_step_is_refused(fmu_dir):
     def action(inst: FmuInstance) -> None:
         vrs = inst.value_references(FORCE)
