@@ -135,9 +135,9 @@ def test_numerical_with_held_inputs_is_ngdrift_with_held_inputs(fmu_dir):
 
 def test_first_order_derivatives_lie_between(fmu_dir):
     """First-order derivatives alone: the linear f of each step, between held and quadratic."""
-    exact = drift(fmu_dir, step=30.0, days=0.5, order=2)
-    errors = [arcsec(compensator(fmu_dir, step=600.0, days=0.5, order=n), exact) for n in (0, 1, 2)]
-    assert errors[0] > errors[1] > errors[2], errors
+    exact = drift(fmu_dir, step=5.0, days=0.5, order=2)
+    errors = [arcsec(compensator(fmu_dir, step=60.0, days=0.5, order=n), exact) for n in (0, 1, 2)]
+    assert errors[0] > 3 * errors[1] > 9 * errors[2], errors
 
 
 def _set_other_derivatives(inst: FmuInstance, t: float) -> None:

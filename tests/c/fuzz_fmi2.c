@@ -1039,6 +1039,14 @@ static void op_start(Reader *r, Slot *s) {
         const fmi2Integer moving = 1;
         tracef("  base = moving\n");
         CALL(fmi2SetInteger, s->c, &base, 1, &moving);
+#ifdef COMPENSATIONMETHOD_NUMERICAL
+        if (pick(r, 2)) { /* the compensator's method that integrates f with its derivatives */
+            const fmi2ValueReference method = VR_method;
+            const fmi2Integer numerical = COMPENSATIONMETHOD_NUMERICAL;
+            tracef("  method = numerical\n");
+            CALL(fmi2SetInteger, s->c, &method, 1, &numerical);
+        }
+#endif
     }
 #endif
     CALL(fmi2EnterInitializationMode, s->c);
@@ -1065,6 +1073,18 @@ static void set_moving_force(Reader *r, Slot *s) {
     tracef("  f = (%g, %g, %g), %zu derivatives\n", f[0], f[1], f[2], n);
     CALL(fmi2SetReal, s->c, F, 3, f);
     if (n > 0) CALL(fmi2SetRealInputDerivatives, s->c, vr, n, order, d);
+#ifdef VR_nav_latitude
+    if (pick(r, 2)) { /* the position's rates (rad/s, rad/s^2), plausible or interesting */
+        static const fmi2ValueReference NAV[4] = {VR_nav_latitude, VR_nav_longitude, VR_nav_latitude,
+                                                  VR_nav_longitude};
+        static const fmi2Integer NAV_ORDER[4] = {1, 1, 2, 2};
+        fmi2Real rate[4];
+        for (int i = 0; i < 4; i++)
+            rate[i] = pick(r, 4) ? 1e-5 * ((double)pick(r, 21) - 10.0) / (i < 2 ? 10.0 : 1e4) : interesting_real(r, NULL);
+        tracef("  nav rates (%g, %g), (%g, %g)\n", rate[0], rate[1], rate[2], rate[3]);
+        CALL(fmi2SetRealInputDerivatives, s->c, NAV, 4, NAV_ORDER, rate);
+    }
+#endif
 }
 #endif
 
