@@ -98,10 +98,31 @@ def _truth(fmu_dir: Path, days: float) -> np.ndarray:
     return sol.y.T
 
 
+@cache
+def _force_derivatives(fmu_dir: Path, days: float) -> np.ndarray:
+    """NGVehicle's df/dt and d2f/dt2 (m/s^3, m/s^4) every STEP s (its output derivatives),
+    rows of [df_x, df_y, df_z, d2f_x, d2f_y, d2f_z]."""
+    with FmuInstance(fmu_dir / "NGVehicle.fmu") as vehicle:
+        slave = vehicle.slave
+        vehicle.set_parameters(SHIP.start_values())
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        vrs = vehicle.value_references(["f_x", "f_y", "f_z"])
+        rows = []
+        for i in range(round(days * DAY / STEP) + 1):
+            if i > 0:
+                slave.doStep((i - 1) * STEP, STEP)
+            rows.append([*slave.getRealOutputDerivatives(vrs, [1, 1, 1]),
+                         *slave.getRealOutputDerivatives(vrs, [2, 2, 2])])
+    return np.array(rows)
+
+
 def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
-                **parameters: float) -> np.ndarray:
+                derivatives: np.ndarray | None = None, **parameters: float) -> np.ndarray:
     """k_hat every STEP s; on the moving base the inputs of each communication point from
-    ``track`` (sampled every STEP s or a divisor of it)."""
+    ``track`` (sampled every STEP s or a divisor of it), with the time derivatives of f
+    ``derivatives`` (rows of :func:`_force_derivatives`) when given, else held."""
     every = 1 if track is None else round(STEP / (track["time"][1] - track["time"][0]))
     with FmuInstance(fmu) as inst:
         slave = inst.slave
@@ -117,6 +138,9 @@ def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
                 row = track[i * every]
                 slave.setReal(vr_in, [row["f_x"], row["f_y"], row["f_z"], row["latitude"],
                                       row["longitude"]])
+            if derivatives is not None:
+                slave.setRealInputDerivatives(vr_in[:3] * 2, [1, 1, 1, 2, 2, 2],
+                                              list(derivatives[i]))
 
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
@@ -153,6 +177,23 @@ def test_numerical_agrees_with_a_reference_that_holds_f(fmu_dir):
     assert error.max() < 1e-3, error.max()
     # and it moves: the held f lags the continuous one, and the drift is thousands of arcsec
     assert _arcsec(reference[-1:], _k0()[None])[0] > 1000.0
+
+
+def test_numerical_with_input_derivatives_on_the_route(fmu_dir):
+    """`numerical` fed NGVehicle's f with its first and second derivatives at the 600 s
+    points (the quadratic of each step) against the truth: the held f's lag is gone, to
+    what the quadratic leaves over a step (the turns between the legs most)."""
+    days = DAYS
+    track = _track(fmu_dir, days, STEP)
+    truth = _truth(fmu_dir, days)
+    fmu = fmu_dir / "NGCompensator.fmu"
+    quadratic = _arcsec(_compensate(fmu, "numerical", track, days,
+                                    _force_derivatives(fmu_dir, days)), truth).max()
+    held = _arcsec(_compensate(fmu, "numerical", track, days), truth).max()
+    print(f"numerical, {days:g} days on the route at 600 s: max error {quadratic:.3g} arcsec "
+          f"with input derivatives, {held:.3g} held")
+    assert held > 10.0
+    assert quadratic < held / 100, (quadratic, held)
 
 
 def _drift_held(fmu: Path, track: np.ndarray, days: float) -> np.ndarray:

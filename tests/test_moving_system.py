@@ -14,7 +14,7 @@ import pytest
 
 from ngfmu.cli import main
 from ngfmu.fmu.container import container_description
-from ngfmu.fmu.variables import DAY, RAD_TO_ARCSEC
+from ngfmu.fmu.variables import DAY, PREDICTION, RAD_TO_ARCSEC
 from ngfmu.models.vehicle import Route, normal_gravity
 from ngfmu.reports import moving
 from ngfmu.run import system
@@ -208,6 +208,24 @@ def test_input_derivatives_bring_the_drift_to_the_continuous_force(ship_runs):
     held, derivatives = error(ship_runs["held"]), error(ship_runs["driver"])
     assert held > 5e-3
     assert derivatives < held / 30
+
+
+def test_numerical_gets_the_input_derivatives_on_the_driver_only(fmu_dir):
+    """The driver passes f's derivatives to NGCompensator too: its numerical is then NGDrift
+    fed the same (residual 0), where a held f would lag NGDrift's quadratic one. ssp and
+    container pass none: their numerical is the driver's with held inputs."""
+    numerical = replace(SHORT_SHIP, method="numerical")
+    driven = system.run_driver(numerical, fmu_dir)
+    held = system.run_driver(numerical, fmu_dir, input_derivatives=0)
+    assert float(np.max(driven["residual"])) * RAD_TO_ARCSEC < 1e-9
+    lag = np.max(system.great_circle_angle(
+        np.column_stack([driven[n] for n in system.AXIS]),
+        np.column_stack([held[n] for n in PREDICTION]))) * RAD_TO_ARCSEC
+    assert lag > 5e-3, lag
+    for engine in ("ssp", "container"):
+        result = system.run_engine(replace(numerical, engine=engine), fmu_dir)
+        for name in PREDICTION:
+            assert np.max(np.abs(result[name] - held[name])) <= 1e-14, (engine, name)
 
 
 def test_the_result_carries_the_route_of_the_twin(ship_runs):

@@ -367,13 +367,13 @@ def report_lines(cases: dict[str, list[Case]]) -> list[str]:
         "The paper's conclusion asks that the compensation be simulated for the real motions "
         "of the vehicle before its improved first approximation is trusted. Here the gyro "
         "rides NGVehicle (moving-base.md: WGS-84, normal gravity, the specific force f in "
-        "place of the local vertical, torques scaled by |f|/g_ref), NGDrift is fed f with "
-        "its first and second time derivatives, NGCompensator gets f and the vehicle's "
-        "position; every method runs in the same driver run beside the full model, with "
-        "the coefficients known exactly, so the error is the method's own (for "
-        "`numerical`, the full model, it is the lag of the measured f that NGCompensator "
-        "holds over each step: it takes no input derivatives). Beside each run: the same "
-        "gyro on a fixed base at the start point.",
+        "place of the local vertical, torques scaled by |f|/g_ref), NGDrift and "
+        "NGCompensator are fed f with its first and second time derivatives, and "
+        "NGCompensator the vehicle's position; every method runs in the same driver run "
+        "beside the full model, with the coefficients known exactly, so the error is the "
+        "method's own (`numerical`, the full model fed the same f and derivatives, is "
+        "NGDrift to rounding). Beside each run: the same gyro on a fixed base at the start "
+        "point.",
         "",
         f"Ship (examples/ship.toml): {ship.days * 24:g} h at 20 kn on four legs from "
         f"{ship.vehicle.latitude_deg:g}°, {ship.vehicle.longitude_deg:g}°; its sea (heave "

@@ -69,10 +69,12 @@ feeds its specific force f_x, f_y, f_z to NGDrift and NGCompensator and its lati
 longitude to NGCompensator's nav_latitude, nav_longitude (:data:`MOVING_LINKS`). The
 driver (:func:`moving_driver_chunks`) passes f at the start of each step with its first
 and second time derivatives (NGVehicle's output derivatives as input derivatives, to an
-FMU that can interpolate its inputs) or feeds f from a recorded trajectory
-(:mod:`ngfmu.run.trajectory`); ssp and container hold f over each step (the ssp engine
-starts the vehicle's connections at its initial outputs; the container steps NGVehicle
-last). coupled and osp refuse a moving base (:data:`MOVING_ENGINES`). The result then
+FMU that can interpolate its inputs: NGDrift and NGCompensator, whose ``numerical`` then
+integrates the same quadratic f as NGDrift) or feeds f from a recorded trajectory
+(:mod:`ngfmu.run.trajectory`); ssp and container hold f over each step (fmpy's SSP master
+and fmucontainer pass no input derivatives; the ssp engine starts the vehicle's
+connections at its initial outputs; the container steps NGVehicle last), the driver's
+results with ``input_derivatives=0``. coupled and osp refuse a moving base (:data:`MOVING_ENGINES`). The result then
 also has the vehicle's ``latitude``, ``longitude``, ``heading`` (rad,
 :data:`MOVING_COLUMNS`).
 
