@@ -102,6 +102,18 @@ def _truth(fmu_dir: Path, days: float) -> np.ndarray:
 def _force_derivatives(fmu_dir: Path, days: float) -> np.ndarray:
     """NGVehicle's df/dt and d2f/dt2 (m/s^3, m/s^4) every STEP s (its output derivatives),
     rows of [df_x, df_y, df_z, d2f_x, d2f_y, d2f_z]."""
+    return _vehicle_derivatives(fmu_dir, days)[:, :6]
+
+
+@cache
+def _position_rates(fmu_dir: Path, days: float) -> np.ndarray:
+    """NGVehicle's d(latitude)/dt, d(longitude)/dt (rad/s) every STEP s."""
+    return _vehicle_derivatives(fmu_dir, days)[:, 6:]
+
+
+@cache
+def _vehicle_derivatives(fmu_dir: Path, days: float) -> np.ndarray:
+    """Rows of [df/dt, d2f/dt2, d(latitude)/dt, d(longitude)/dt] every STEP s."""
     with FmuInstance(fmu_dir / "NGVehicle.fmu") as vehicle:
         slave = vehicle.slave
         vehicle.set_parameters(SHIP.start_values())
@@ -109,20 +121,25 @@ def _force_derivatives(fmu_dir: Path, days: float) -> np.ndarray:
         slave.enterInitializationMode()
         slave.exitInitializationMode()
         vrs = vehicle.value_references(["f_x", "f_y", "f_z"])
+        position = vehicle.value_references(["latitude", "longitude"])
         rows = []
         for i in range(round(days * DAY / STEP) + 1):
             if i > 0:
                 slave.doStep((i - 1) * STEP, STEP)
             rows.append([*slave.getRealOutputDerivatives(vrs, [1, 1, 1]),
-                         *slave.getRealOutputDerivatives(vrs, [2, 2, 2])])
+                         *slave.getRealOutputDerivatives(vrs, [2, 2, 2]),
+                         *slave.getRealOutputDerivatives(position, [1, 1])])
     return np.array(rows)
 
 
 def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
-                derivatives: np.ndarray | None = None, **parameters: float) -> np.ndarray:
+                derivatives: np.ndarray | None = None, rates: np.ndarray | None = None,
+                **parameters: float) -> np.ndarray:
     """k_hat every STEP s; on the moving base the inputs of each communication point from
     ``track`` (sampled every STEP s or a divisor of it), with the time derivatives of f
-    ``derivatives`` (rows of :func:`_force_derivatives`) when given, else held."""
+    ``derivatives`` (rows of :func:`_force_derivatives`) when given, else held, and those
+    of the position ``rates`` (rad/s, rows of d(nav_latitude)/dt, d(nav_longitude)/dt; a
+    NaN row: none at that point)."""
     every = 1 if track is None else round(STEP / (track["time"][1] - track["time"][0]))
     with FmuInstance(fmu) as inst:
         slave = inst.slave
@@ -141,6 +158,8 @@ def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
             if derivatives is not None:
                 slave.setRealInputDerivatives(vr_in[:3] * 2, [1, 1, 1, 2, 2, 2],
                                               list(derivatives[i]))
+            if rates is not None and not np.isnan(rates[i]).any():
+                slave.setRealInputDerivatives(vr_in[3:], [1, 1], list(rates[i]))
 
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
@@ -181,19 +200,50 @@ def test_numerical_agrees_with_a_reference_that_holds_f(fmu_dir):
 
 def test_numerical_with_input_derivatives_on_the_route(fmu_dir):
     """`numerical` fed NGVehicle's f with its first and second derivatives at the 600 s
-    points (the quadratic of each step) against the truth: the held f's lag is gone, to
-    what the quadratic leaves over a step (the turns between the legs most)."""
+    points (the quadratic of each step) against the truth: on the first leg (30 h, no
+    manoeuvre) the held f's lag is gone to what the quadratic leaves over a step; the turns
+    (their 120 s manoeuvres start at a communication point, and the quadratic there
+    extrapolates the turn over the whole 600 s step) add what the held f lost."""
     days = DAYS
     track = _track(fmu_dir, days, STEP)
     truth = _truth(fmu_dir, days)
     fmu = fmu_dir / "NGCompensator.fmu"
     quadratic = _arcsec(_compensate(fmu, "numerical", track, days,
-                                    _force_derivatives(fmu_dir, days)), truth).max()
-    held = _arcsec(_compensate(fmu, "numerical", track, days), truth).max()
-    print(f"numerical, {days:g} days on the route at 600 s: max error {quadratic:.3g} arcsec "
-          f"with input derivatives, {held:.3g} held")
-    assert held > 10.0
-    assert quadratic < held / 100, (quadratic, held)
+                                    _force_derivatives(fmu_dir, days)), truth)
+    held = _arcsec(_compensate(fmu, "numerical", track, days), truth)
+    first_leg = slice(0, round(30 * HOUR / STEP) + 1)
+    print(f"numerical, {days:g} days on the route at 600 s: max error {quadratic.max():.3g} "
+          f"arcsec with input derivatives ({quadratic[first_leg].max():.2g} on the first "
+          f"leg), {held.max():.3g} held ({held[first_leg].max():.3g})")
+    assert held[first_leg].max() > 10.0
+    assert quadratic[first_leg].max() < held[first_leg].max() / 1000
+    assert quadratic[first_leg].max() < 0.1
+
+
+def test_position_rates_from_input_derivatives(fmu_dir):
+    """first, improved and second take the position's rates from the first-order input
+    derivatives of nav_latitude, nav_longitude when they are set: set to the backward
+    differences the methods otherwise take, the results are those (to rounding); set to
+    NGVehicle's own rates (the first step too, which differences cannot know), `second`
+    on the route stays as close to the truth as with the differences."""
+    days = 1.0
+    track = _track(fmu_dir, days, STEP)
+    fmu = fmu_dir / "NGCompensator.fmu"
+    position = np.stack([track["latitude"], track["longitude"]], axis=1)
+    differences = np.vstack([[np.nan, np.nan], np.diff(position, axis=0) / STEP])
+    rates = _position_rates(fmu_dir, days)
+    truth = _truth(fmu_dir, days)
+    for method in ("first", "improved", "second"):
+        plain = _compensate(fmu, method, track, days)
+        same = _compensate(fmu, method, track, days, rates=differences)
+        assert _arcsec(plain, same).max() < 1e-6, method
+        wrong = _compensate(fmu, method, track, days, rates=3 * differences)
+        assert _arcsec(plain, wrong).max() > 1e-3, method  # the derivatives are used
+    plain = _arcsec(_compensate(fmu, "second", track, days), truth).max()
+    exact = _arcsec(_compensate(fmu, "second", track, days, rates=rates), truth).max()
+    print(f"second, {days:g} day on the route: max error {exact:.3f} arcsec with the "
+          f"position's rates as input derivatives, {plain:.3f} with backward differences")
+    assert exact < 1.1 * plain, (exact, plain)
 
 
 def _drift_held(fmu: Path, track: np.ndarray, days: float) -> np.ndarray:

@@ -26,6 +26,7 @@ typedef struct {
     /* fmi2SetRealInputDerivatives: d/dt (per s) and d2/dt2 (per s^2) of f_x, f_y, f_z,
      * nav_latitude, nav_longitude at tau_now, for the next step only (0: the inputs hold) */
     double input_rate[2][5];
+    int position_rate_given; /* bit 0: d(nav_latitude)/dt set, bit 1: d(nav_longitude)/dt set */
 } ModelState;
 
 #endif

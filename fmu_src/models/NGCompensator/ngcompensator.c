@@ -73,9 +73,10 @@ static int read_force(const ModelValues *v, double f[3], double *magnitude, cons
 
 /* The vertical of the step from the current communication point: the latitude and phase of
  * the specific force the position implies (the ellipsoid normal tilted by the Coriolis and
- * transport terms of the vehicle's velocity), their rates from the previous point (0 at the
- * first step), and the torque's scale from the same force (the measured f, which carries
- * the waves, is used by numerical only). */
+ * transport terms of the vehicle's velocity), their rates (per tau) from the first-order
+ * input derivatives of nav_latitude, nav_longitude set at this point, else from the
+ * previous point (0 at the first step), and the torque's scale from the same force (the
+ * measured f, which carries the waves, is used by numerical only). */
 static int moving_vertical(const ModelState *state, const ModelValues *v, MovingVertical *out,
                            const char *function, const ModelEnv *env) {
     const double latitude = v->real[R_nav_latitude], longitude = v->real[R_nav_longitude];
@@ -85,6 +86,8 @@ static int moving_vertical(const ModelState *state, const ModelValues *v, Moving
         latitude_rate = (latitude - state->latitude_previous) / dtau;
         longitude_rate = (longitude - state->longitude_previous) / dtau;
     }
+    if (state->position_rate_given & 1) latitude_rate = state->input_rate[0][3] / state->earth_rate;
+    if (state->position_rate_given & 2) longitude_rate = state->input_rate[0][4] / state->earth_rate;
     if (!(cos(latitude) > VEHICLE_POLE_MARGIN)) {
         char text[320];
         snprintf(text, sizeof text,
@@ -332,6 +335,7 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
     else if (moving_do_step(state, values, tau, t_end, k, &sigma, &status, env) == MODEL_ERROR)
         return MODEL_ERROR;
     for (int i = 0; i < 5; i++) state->input_rate[0][i] = state->input_rate[1][i] = 0.0; /* this step only */
+    state->position_rate_given = 0;
     if (status != DOP853_OK) {
         char text[256];
         snprintf(text, sizeof text, "fmi2DoStep: prediction at t = %.17g s failed (method %d): %s", t_end,
@@ -371,8 +375,11 @@ ModelStatus model_set_input_derivative(ModelState *state, int input_vr, int orde
                                        const ModelEnv *env) {
     (void)env;
     if (order < 1 || order > 2) return MODEL_ERROR; /* the layer checked it */
-    for (int i = 0; i < 5; i++)
-        if (input_vr == RATED_INPUTS[i]) state->input_rate[order - 1][i] = value;
+    for (int i = 0; i < 5; i++) {
+        if (input_vr != RATED_INPUTS[i]) continue;
+        state->input_rate[order - 1][i] = value;
+        if (i >= 3 && order == 1) state->position_rate_given |= 1 << (i - 3);
+    }
     /* k_meas: the measurement is compared with the prediction at its own instant only */
     return MODEL_OK;
 }
