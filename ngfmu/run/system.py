@@ -74,9 +74,9 @@ integrates the same quadratic f as NGDrift) or feeds f from a recorded trajector
 (:mod:`ngfmu.run.trajectory`); ssp and container hold f over each step (fmpy's SSP master
 and fmucontainer pass no input derivatives; the ssp engine starts the vehicle's
 connections at its initial outputs; the container steps NGVehicle last), the driver's
-results with ``input_derivatives=0``. coupled and osp refuse a moving base (:data:`MOVING_ENGINES`). The result then
-also has the vehicle's ``latitude``, ``longitude``, ``heading`` (rad,
-:data:`MOVING_COLUMNS`).
+results with ``input_derivatives=0``. coupled and osp refuse a moving base
+(:data:`MOVING_ENGINES`). The result then also has the vehicle's ``latitude``,
+``longitude``, ``heading`` (rad, :data:`MOVING_COLUMNS`).
 
 Every engine returns the same structured array (:data:`COLUMNS`): ``time`` (s), ``k_x``,
 ``k_y``, ``k_z`` (NGDrift's axis), ``k_hat_x``, ``k_hat_y``, ``k_hat_z``
