@@ -176,9 +176,6 @@ def emit_c_periodic(prefix: str = "ng_harm_") -> str:
     double s, double c, double mu, double nu, double a[2][7], double b[2][7])``: the
     coefficients a_h, b_h (h = 1 ... 7, index h - 1) of cos(h theta), sin(h theta) in mu'
     (row 0) and nu^2 sigma' (row 1), per unit tau."""
-    from sympy.codegen.rewriting import create_expand_pow_optimization, optimize
-
-    expand_pow = create_expand_pow_optimization(8)
     names = {**{M1[j]: sp.Symbol(f"m1[{j}]") for j in range(N_HARMONICS)},
              **{M2[j]: sp.Symbol(f"m2[{j}]") for j in range(N_HARMONICS)},
              S: sp.Symbol("s"), C: sp.Symbol("c")}
@@ -188,13 +185,19 @@ def emit_c_periodic(prefix: str = "ng_harm_") -> str:
             a, b = series.get(h, (sp.Integer(0), sp.Integer(0)))
             exprs += [a.subs(names, simultaneous=True), b.subs(names, simultaneous=True)]
             outs += [f"a[{row}][{h - 1}]", f"b[{row}][{h - 1}]"]
+    return _c_function(f"void {prefix}periodic(const double m1[6], const double m2[6], "
+                       "double s, double c, double mu, double nu, double a[2][7], "
+                       "double b[2][7])", exprs, outs)
+
+
+def _c_function(signature: str, exprs: list, outs: list[str]) -> str:
+    """A C function of ``signature`` that sets each of ``outs`` to its expression of
+    ``exprs``, common subexpressions shared as ``const double t<i>``."""
+    from sympy.codegen.rewriting import create_expand_pow_optimization, optimize
+
+    expand_pow = create_expand_pow_optimization(8)
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"))
-    lines = [
-        "",
-        f"void {prefix}periodic(const double m1[6], const double m2[6], double s, double c, "
-        "double mu, double nu, double a[2][7], double b[2][7])",
-        "{",
-    ]
+    lines = ["", signature, "{"]
     for sym, val in repl:
         lines.append(f"    const double {sym} = "
                      f"{sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
@@ -267,10 +270,7 @@ def emit_c_torque(prefix: str = "ng_harm_") -> str:
     (w, wb, z) in rows 0, 1, 2, the coefficient of w^a wb^b z^c at monomial_index(a, b, c)
     (real and imaginary parts; per unit tau). Entries not written are zero: the caller
     clears the arrays."""
-    from sympy.codegen.rewriting import create_expand_pow_optimization, optimize
-
     da = _derive_averaging()
-    expand_pow = create_expand_pow_optimization(8)
     names = {**{M1[j]: sp.Symbol(f"m1[{j}]") for j in range(N_HARMONICS)},
              **{M2[j]: sp.Symbol(f"m2[{j}]") for j in range(N_HARMONICS)},
              da.S: sp.Symbol("s"), da.C: sp.Symbol("c")}
@@ -284,20 +284,9 @@ def emit_c_torque(prefix: str = "ng_harm_") -> str:
                 if part != 0:
                     exprs.append(part.subs(names, simultaneous=True))
                     outs.append(f"{name}[{row}][{idx}]")
-    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"))
-    lines = [
-        "",
-        f"void {prefix}torque(const double m1[6], const double m2[6], double s, double c, "
-        "double re[3][NG_HARM_TORQUE_NCOEF], double im[3][NG_HARM_TORQUE_NCOEF])",
-        "{",
-    ]
-    for sym, val in repl:
-        lines.append(f"    const double {sym} = "
-                     f"{sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
-    for name, val in zip(outs, reduced, strict=True):
-        lines.append(f"    {name} = {sp.ccode(optimize(val, [expand_pow]), standard='C99')};")
-    lines += ["}", ""]
-    return "\n".join(lines)
+    return _c_function(f"void {prefix}torque(const double m1[6], const double m2[6], "
+                       "double s, double c, double re[3][NG_HARM_TORQUE_NCOEF], "
+                       "double im[3][NG_HARM_TORQUE_NCOEF])", exprs, outs)
 
 
 @functools.cache
