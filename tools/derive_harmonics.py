@@ -171,11 +171,41 @@ def periodic_from_zero(n: int = N_HARMONICS) -> tuple[sp.Expr, sp.Expr]:
     return out[0], out[1] / NU**2
 
 
+#: degree in mu of the Fourier coefficients of chart_fourier (nu^(h mod 2) times a polynomial)
+PERIODIC_DEGREE = N_HARMONICS + 1
+#: the highest h with a non-zero Fourier coefficient (chart_fourier has n + 1 slots)
+PERIODIC_HARMONICS = N_HARMONICS
+
+
+def periodic_polynomials() -> list[tuple[int, int, int, list[sp.Expr]]]:
+    """The Fourier coefficients of :func:`chart_fourier` as polynomials in mu: for row (0: mu',
+    1: nu^2 sigma'), part (0: a_h, 1: b_h) and h = 1 ... PERIODIC_HARMONICS, the coefficients
+    of mu^0 ... mu^PERIODIC_DEGREE of a_h / nu^(h mod 2) (odd h carry the factor nu, even h
+    none; a ValueError otherwise)."""
+    out = []
+    for row, series in enumerate(chart_fourier()):
+        if max(series) > PERIODIC_HARMONICS:
+            raise ValueError(f"a Fourier coefficient above h = {PERIODIC_HARMONICS}")
+        for part in (0, 1):
+            for h in range(1, PERIODIC_HARMONICS + 1):
+                expr = series.get(h, (sp.Integer(0), sp.Integer(0)))[part]
+                expr = sp.expand(expr / NU ** (h % 2))
+                if expr.has(NU):
+                    raise ValueError(f"row {row}, h = {h}: not nu^(h mod 2) times a polynomial in mu")
+                coeffs = sp.Poly(expr, MU).all_coeffs()[::-1] if expr != 0 else [sp.Integer(0)]
+                if len(coeffs) > PERIODIC_DEGREE + 1:
+                    raise ValueError(f"row {row}, h = {h}: degree above {PERIODIC_DEGREE}")
+                coeffs += [sp.Integer(0)] * (PERIODIC_DEGREE + 1 - len(coeffs))
+                out.append((row, part, h, coeffs))
+    return out
+
+
 def emit_c_periodic(prefix: str = "ng_harm_") -> str:
-    """C99 source of ``void <prefix>periodic(const double m1[6], const double m2[6],
-    double s, double c, double mu, double nu, double a[2][7], double b[2][7])``: the
-    coefficients a_h, b_h (h = 1 ... 7, index h - 1) of cos(h theta), sin(h theta) in mu'
-    (row 0) and nu^2 sigma' (row 1), per unit tau."""
+    """C99 source of ``void <prefix>periodic_poly(const double m1[6], const double m2[6],
+    double s, double c, double p[2][2][NG_HARM_PERIODIC_H][NG_HARM_PERIODIC_DEGREE + 1])``:
+    p[row][part][h - 1][d] is the coefficient of mu^d of a_h (part 0) or b_h (part 1) of
+    cos(h theta), sin(h theta) in mu' (row 0) and nu^2 sigma' (row 1), per unit tau, divided
+    by nu for odd h (:func:`periodic_polynomials`)."""
     from sympy.codegen.rewriting import create_expand_pow_optimization, optimize
 
     expand_pow = create_expand_pow_optimization(8)
@@ -183,16 +213,15 @@ def emit_c_periodic(prefix: str = "ng_harm_") -> str:
              **{M2[j]: sp.Symbol(f"m2[{j}]") for j in range(N_HARMONICS)},
              S: sp.Symbol("s"), C: sp.Symbol("c")}
     exprs, outs = [], []
-    for row, series in enumerate(chart_fourier()):
-        for h in range(1, N_HARMONICS + 2):
-            a, b = series.get(h, (sp.Integer(0), sp.Integer(0)))
-            exprs += [a.subs(names, simultaneous=True), b.subs(names, simultaneous=True)]
-            outs += [f"a[{row}][{h - 1}]", f"b[{row}][{h - 1}]"]
+    for row, part, h, coeffs in periodic_polynomials():
+        for d, cf in enumerate(coeffs):
+            exprs.append(sp.expand(cf).subs(names, simultaneous=True))
+            outs.append(f"p[{row}][{part}][{h - 1}][{d}]")
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"))
     lines = [
         "",
-        f"void {prefix}periodic(const double m1[6], const double m2[6], double s, double c, "
-        "double mu, double nu, double a[2][7], double b[2][7])",
+        f"void {prefix}periodic_poly(const double m1[6], const double m2[6], double s, double c, "
+        "double p[2][2][NG_HARM_PERIODIC_H][NG_HARM_PERIODIC_DEGREE + 1])",
         "{",
     ]
     for sym, val in repl:
@@ -468,10 +497,14 @@ def emit_h_first(prefix: str = "ng_harm_") -> str:
         " * s = sin(latitude). */",
         f"void {prefix}averaged(const double m1[6], const double m2[6], double s, "
         "double b[6], double g[6]);",
-        "/* mu' = F + sum_h a[0][h-1] cos(h theta) + b[0][h-1] sin(h theta), likewise nu^2 sigma'",
-        " * with row 1 (h = 1 ... 7), at (mu, nu); s, c = sin, cos(latitude). */",
-        f"void {prefix}periodic(const double m1[6], const double m2[6], double s, double c, "
-        "double mu, double nu, double a[2][7], double b[2][7]);",
+        "/* mu' = F + sum_h a_h cos(h theta) + b_h sin(h theta) (row 0), likewise nu^2 sigma'",
+        " * (row 1), h = 1 ... NG_HARM_PERIODIC_H: a_h (part 0), b_h (part 1) are",
+        " * nu^(h mod 2) sum_d p[row][part][h - 1][d] mu^d (d <= NG_HARM_PERIODIC_DEGREE);",
+        " * s, c = sin, cos(latitude). */",
+        f"#define NG_HARM_PERIODIC_H {PERIODIC_HARMONICS}",
+        f"#define NG_HARM_PERIODIC_DEGREE {PERIODIC_DEGREE}",
+        f"void {prefix}periodic_poly(const double m1[6], const double m2[6], double s, double c, "
+        "double p[2][2][NG_HARM_PERIODIC_H][NG_HARM_PERIODIC_DEGREE + 1]);",
         "/* The torque A(c)(up x k) + B(c)(up - c k) at tau = 0, up = (c, 0, s): for each",
         " * component (w, wb, z) = (m_x + i m_y, m_x - i m_y, m_z) (row) the coefficients of",
         " * w^a wb^b z^c (w = k1 + i k2, wb = k1 - i k2, z = k3, a + b + c <=",

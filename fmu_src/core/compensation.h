@@ -7,6 +7,7 @@
 #define COMPENSATION_H
 
 #include "dop853.h"
+#include "harmonic_terms.h"
 #include "second_order_terms.h"
 
 typedef struct {
@@ -27,6 +28,15 @@ void drift_estimate_harmonics(const DriftEstimate *p, double m1[6], double m2[6]
  * safeguarded Newton in w = ln|mu* - mu-bar| (mu* the equilibrium mu-bar tends to). */
 
 #define HF_MAX_ROOTS 7 /* the poles +-1 and the up to five roots of b */
+#define HF_TABLE 48    /* nodes of the table of a phase */
+
+/* Starting points of the inversion in a phase: d = d0 + j step, the nodes in the order of
+ * increasing tau, with tau(d) and dd/dtau there (n = 0: not used). */
+typedef struct {
+    int n;
+    double d0, step;
+    double tau[HF_TABLE], slope[HF_TABLE];
+} HarmonicTable;
 
 typedef struct {
     int regime;       /* see harmonic_first_init */
@@ -51,7 +61,11 @@ typedef struct {
     int n_poly;       /* sigma-bar: + sum_d poly[d] (mu - mu0)^(d+1), the polynomial part */
     double poly[6];
     double tau_cap, sigma_cap; /* beyond tau_cap mu-bar is at mu* to machine precision */
-    double m1[6], m2[6], sin_lat, cos_lat; /* for the periodic terms of method 2 */
+    double g[6];      /* G(mu) = sum_d g[d] mu^d, degree gdeg */
+    int gdeg;
+    HarmonicTable table[2]; /* phase 1's from its start down to where tau(d) is linear */
+    /* method 2's periodic terms: the mu-polynomials of ng_harm_periodic_poly at the estimate */
+    double periodic[2][2][NG_HARM_PERIODIC_H][NG_HARM_PERIODIC_DEGREE + 1];
 } HarmonicFirst;
 
 /* Regime (harmonics.md; for two harmonics the codes of first_approximation_regime):

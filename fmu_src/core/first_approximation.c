@@ -361,13 +361,13 @@ void first_approximation_init(FirstApproximation *fa, const DriftEstimate *p) {
 }
 
 void first_approximation_eval(const FirstApproximation *fa, double tau, double *mu, double *nu, double *sigma) {
-    const double mu0 = cos(fa->p.rho0), sin_rho0 = sin(fa->p.rho0);
-    const double nu0 = fabs(sin_rho0);
-    const double sigma0 = sin_rho0 < 0 ? fa->p.sigma0 + PI_ : fa->p.sigma0;
     if (fa->harmonics) {
         harmonic_first_eval(&fa->h, tau, mu, nu, sigma);
         return;
     }
+    const double mu0 = cos(fa->p.rho0), sin_rho0 = sin(fa->p.rho0);
+    const double nu0 = fabs(sin_rho0);
+    const double sigma0 = sin_rho0 < 0 ? fa->p.sigma0 + PI_ : fa->p.sigma0;
     if (tau == 0.0) { /* the initial axis exactly */
         *mu = mu0;
         *nu = nu0;

@@ -41,6 +41,8 @@
 #define NEWTON_MAX_ITER 100
 #define TINY (4.0 * 2.220446049250313e-16)
 #define NOISE_TOL 1e-13 /* relative to d: the rounding floor of tau(d) is ~1e-15 */
+#define ACCEPT_STEP 1e-6 /* the largest Newton step (relative) after which the next iterate is taken */
+#define TABLE_TAIL 36.0 /* phase 1: e^-36 ~ 2e-16 of the distance to the nearest other root */
 
 typedef struct {
     double re, im;
@@ -152,7 +154,8 @@ static double delta_of_d(const HarmonicFirst *h, int k, double d) {
 
 /* tau, dtau/dd and sigma-bar at d = v - v0 in phase k (d, not v, is the unknown: its
  * relative precision is that of tau, also where v0 is large, e.g. -70 near a pole). */
-static void tau_of_d(const HarmonicFirst *h, int k, double d, double *tau, double *dtau, double *sigma) {
+static void tau_of_d(const HarmonicFirst *h, int k, double d, double *tau, double *dtau, double *sigma,
+                     double *mu) {
     const int a = h->anchor[k];
     const double delta = delta_of_d(h, k, d);
     const double dmu_dv = h->anchor_sign[k] * exp(h->v0[k] + d);
@@ -184,17 +187,25 @@ static void tau_of_d(const HarmonicFirst *h, int k, double d, double *tau, doubl
     double poly = 0.0;
     for (int j = h->n_poly - 1; j >= 0; j--) poly = poly * delta + h->poly[j];
     *sigma = h->sigma0 + s + poly * delta;
+    *mu = h->anchor_root[k] + dmu_dv;
 }
 
 /* d in [lo, hi] with tau(d) = tau in phase k (tau(d) monotone there), from guess; sigma-bar
- * at the last d evaluated (within the last step, ~1e-15 relative, of the root). */
+ * there. Newton's method, bisecting where a step leaves the bracket. It stops when the step
+ * is at the rounding level (sigma-bar is then the one of the last d evaluated, within the
+ * last step, ~1e-15 relative, of the root), or when the last two Newton steps show that the
+ * next iterate is within the rounding level of the root (quadratic convergence: its error
+ * is about step^3/step_old^2): that iterate is returned without evaluating tau there, and
+ * sigma-bar moved to it along its slope dsigma/dd = G(mu) dtau/dd (the error of that, about
+ * step^2, is below the rounding too). */
 static double solve_d(const HarmonicFirst *h, int k, double tau, double lo, double hi, double guess,
                       double *sigma) {
     const int increasing = k == 0; /* phase 0 moves away from its root, phase 1 towards it */
     double v = guess > lo && guess < hi ? guess : 0.5 * (lo + hi), step_old = HUGE_VAL;
+    int newton_old = 0;
     for (int it = 0; it < NEWTON_MAX_ITER; it++) {
-        double t, dt;
-        tau_of_d(h, k, v, &t, &dt, sigma);
+        double t, dt, mu;
+        tau_of_d(h, k, v, &t, &dt, sigma, &mu);
         const double res = t - tau;
         if (res == 0.0) break;
         if ((res > 0) == increasing)
@@ -202,9 +213,13 @@ static double solve_d(const HarmonicFirst *h, int k, double tau, double lo, doub
         else
             lo = v;
         double vn = 0.5 * (lo + hi);
+        int newton = 0;
         if (dt != 0.0) {
             const double vs = v - res / dt;
-            if (isfinite(vs) && vs > lo && vs < hi) vn = vs;
+            if (isfinite(vs) && vs > lo && vs < hi) {
+                vn = vs;
+                newton = 1;
+            }
         }
         const double step = fabs(vn - v), scale = fabs(vn);
         /* converged, or at the rounding floor of tau(d) (the steps stop shrinking): more
@@ -212,10 +227,60 @@ static double solve_d(const HarmonicFirst *h, int k, double tau, double lo, doub
         if (step <= TINY * scale || hi - lo <= TINY * scale ||
             (it >= 2 && step >= 0.5 * step_old && step <= NOISE_TOL * scale))
             break;
+        if (newton && newton_old && step <= ACCEPT_STEP * fmax(1.0, scale)) {
+            const double ratio = step / step_old;
+            if (ratio * ratio * step <= 0.25 * TINY * scale) {
+                *sigma += poly_eval(h->g, h->gdeg, mu) * dt * (vn - v);
+                return vn;
+            }
+        }
         v = vn;
         step_old = step;
+        newton_old = newton;
     }
     return v;
+}
+
+/* The start of solve_d in phase k at tau (phase 1: without phase1_offset): the cubic Hermite
+ * interpolant of the inverse d(tau) between the nodes of the table around tau, and beyond
+ * the last node of phase 1 the line of slope 1/R there (tau(d) is linear to the rounding). */
+static double table_guess(const HarmonicFirst *h, int k, double tau) {
+    const HarmonicTable *tb = &h->table[k];
+    const int n = tb->n;
+    if (n < 2) return tau / h->res_re[h->anchor[k]];
+    if (tau >= tb->tau[n - 1]) return tb->d0 + (n - 1) * tb->step + (tau - tb->tau[n - 1]) * tb->slope[n - 1];
+    if (tau <= tb->tau[0]) return tb->d0 + (tau - tb->tau[0]) * tb->slope[0];
+    int lo = 0, hi = n - 1; /* tau[lo] <= tau < tau[hi] */
+    while (hi - lo > 1) {
+        const int mid = (lo + hi) / 2;
+        if (tb->tau[mid] <= tau)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    const double width = tb->tau[hi] - tb->tau[lo];
+    if (!(width > 0.0)) return tb->d0 + lo * tb->step;
+    const double x = (tau - tb->tau[lo]) / width, x2 = x * x, x3 = x2 * x;
+    const double d_lo = tb->d0 + lo * tb->step, d_hi = tb->d0 + hi * tb->step;
+    return (2.0 * x3 - 3.0 * x2 + 1.0) * d_lo + (x3 - 2.0 * x2 + x) * width * tb->slope[lo] +
+           (3.0 * x2 - 2.0 * x3) * d_hi + (x3 - x2) * width * tb->slope[hi];
+}
+
+/* The table of phase k: HF_TABLE nodes equally spaced in d from d_start to d_end (in the
+ * order of increasing tau), with tau and dd/dtau there. */
+static void table_build(HarmonicFirst *h, int k, double d_start, double d_end) {
+    HarmonicTable *tb = &h->table[k];
+    tb->n = 0;
+    if (!(d_end != d_start) || !isfinite(d_end - d_start)) return;
+    tb->d0 = d_start;
+    tb->step = (d_end - d_start) / (HF_TABLE - 1);
+    for (int j = 0; j < HF_TABLE; j++) {
+        double dt, sg, mu;
+        tau_of_d(h, k, d_start + j * tb->step, &tb->tau[j], &dt, &sg, &mu);
+        tb->slope[j] = 1.0 / dt;
+        if (!isfinite(tb->tau[j]) || !isfinite(tb->slope[j]) || (j > 0 && !(tb->tau[j] > tb->tau[j - 1]))) return;
+    }
+    tb->n = HF_TABLE;
 }
 
 /* ---- init -------------------------------------------------------------------------- */
@@ -227,12 +292,7 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     double m1[6], m2[6], b[N_COEF], g[N_COEF];
     drift_estimate_harmonics(p, m1, m2);
     const double s = sin(p->latitude);
-    for (int j = 0; j < 6; j++) {
-        h->m1[j] = m1[j];
-        h->m2[j] = m2[j];
-    }
-    h->sin_lat = s;
-    h->cos_lat = cos(p->latitude);
+    ng_harm_periodic_poly(m1, m2, s, cos(p->latitude), h->periodic);
     ng_harm_averaged(m1, m2, s, b, g);
     const double mu0 = cos(p->rho0), sin_rho0 = sin(p->rho0);
     const double nu0 = fabs(sin_rho0);
@@ -252,6 +312,8 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     while (deg >= 0 && !(fabs(b[deg]) > 1e-13 * bmax)) deg--;
     int gdeg = N_COEF - 1;
     while (gdeg >= 0 && g[gdeg] == 0.0) gdeg--;
+    for (int k = 0; k < N_COEF; k++) h->g[k] = g[k];
+    h->gdeg = gdeg;
     const double b_plus = poly_eval(b, deg, 1.0), b_minus = poly_eval(b, deg, -1.0);
     const double mu_start = on_pole ? (mu0 > 0 ? 1.0 : -1.0) : mu0;
     const double b0 = poly_eval(b, deg, mu_start);
@@ -383,11 +445,11 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     h->anchor_sign[1] = -dir;
     h->v0[0] = log(d_behind);
     h->v0[1] = log(d_target);
-    double dt, sg;
+    double dt, sg, mu;
     if (h->anchor[0] >= 0 && d_behind < half_way) {
         h->v_end[0] = log(half_way);
         h->v_end[1] = log(half_way);
-        tau_of_d(h, 0, h->v_end[0] - h->v0[0], &h->tau_mid, &dt, &sg);
+        tau_of_d(h, 0, h->v_end[0] - h->v0[0], &h->tau_mid, &dt, &sg, &mu);
     } else {
         h->anchor[0] = -1;
         h->v_end[1] = h->v0[1];
@@ -395,10 +457,20 @@ void harmonic_first_init(HarmonicFirst *h, const DriftEstimate *p) {
     }
     /* tau at the start of phase 1 from phase 1's own sums: tau_mid + (its offset) */
     double t_start;
-    tau_of_d(h, 1, h->v_end[1] - h->v0[1], &t_start, &dt, &sg);
+    tau_of_d(h, 1, h->v_end[1] - h->v0[1], &t_start, &dt, &sg, &mu);
     h->phase1_offset = h->tau_mid - t_start;
-    tau_of_d(h, 1, W_MIN - h->v0[1], &h->tau_cap, &dt, &h->sigma_cap);
+    tau_of_d(h, 1, W_MIN - h->v0[1], &h->tau_cap, &dt, &h->sigma_cap, &mu);
     h->tau_cap += h->phase1_offset;
+    /* the starting points of solve_d; phase 1 down to where the other roots' terms are
+     * constant to the rounding */
+    if (h->anchor[0] >= 0) table_build(h, 0, 0.0, h->v_end[0] - h->v0[0]);
+    double nearest = HUGE_VAL;
+    for (int i = 0; i < h->n_roots; i++)
+        if (i != h->anchor[1])
+            nearest = fmin(nearest, cx_abs(cx(h->dist_re[i] - h->dist_re[h->anchor[1]],
+                                              h->dist_im[i] - h->dist_im[h->anchor[1]])));
+    const double d_tail = fmax(W_MIN, log(nearest) - TABLE_TAIL) - h->v0[1];
+    table_build(h, 1, h->v_end[1] - h->v0[1], fmin(d_tail, h->v_end[1] - h->v0[1]));
 }
 
 void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double *nu, double *sigma) {
@@ -412,16 +484,16 @@ void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double 
     int k;
     if (tau < h->tau_mid) {
         k = 0;
-        d = solve_d(h, 0, tau, 0.0, h->v_end[0] - h->v0[0], tau / h->res_re[h->anchor[0]], &sg);
+        d = solve_d(h, 0, tau, 0.0, h->v_end[0] - h->v0[0], table_guess(h, 0, tau), &sg);
     } else if (tau < h->tau_cap) {
         k = 1;
         const double t1 = tau - h->phase1_offset;
-        d = solve_d(h, 1, t1, W_MIN - h->v0[1], h->v_end[1] - h->v0[1], t1 / h->res_re[h->anchor[1]], &sg);
+        d = solve_d(h, 1, t1, W_MIN - h->v0[1], h->v_end[1] - h->v0[1], table_guess(h, 1, t1), &sg);
     } else {
-        double t, dt;
+        double t, dt, mu_cap;
         k = 1;
         d = W_MIN - h->v0[1];
-        tau_of_d(h, k, d, &t, &dt, &sg);
+        tau_of_d(h, k, d, &t, &dt, &sg, &mu_cap);
         s_extra = h->g_rate * (tau - h->tau_cap);
     }
     const double delta = delta_of_d(h, k, d), ev = exp(h->v0[k] + d);
@@ -436,15 +508,27 @@ void harmonic_first_eval(const HarmonicFirst *h, double tau, double *mu, double 
 
 void harmonic_periodic_terms(const HarmonicFirst *h, double mu, double nu, double sigma, double tau, double *u,
                              double *v_nu2) {
-    double a[2][7], b[2][7];
-    ng_harm_periodic(h->m1, h->m2, h->sin_lat, h->cos_lat, mu, nu, a, b);
+    /* a_h, b_h of both rows: the polynomials of ng_harm_periodic_poly on shared powers of mu */
+    enum { NH = NG_HARM_PERIODIC_H, ND = NG_HARM_PERIODIC_DEGREE + 1 };
+    double power[ND];
+    power[0] = 1.0;
+    for (int d = 1; d < ND; d++) power[d] = power[d - 1] * mu;
+    double coef[2][2][NH];
+    for (int r = 0; r < 2; r++)
+        for (int q = 0; q < 2; q++)
+            for (int k = 0; k < NH; k++) {
+                const double *c = h->periodic[r][q][k];
+                double sum = 0.0;
+                for (int d = ND - 1; d >= 0; d--) sum += c[d] * power[d];
+                coef[r][q][k] = k % 2 == 0 ? nu * sum : sum; /* odd h = k + 1 carry nu */
+            }
     /* int_0^tau cos(h theta') = (sin h theta + sin h sigma)/h,
      * int_0^tau sin(h theta') = (cos h sigma - cos h theta)/h, theta = tau - sigma */
     const double theta = tau - sigma;
     const double ct = cos(theta), st = sin(theta), cs = cos(sigma), ss = sin(sigma);
     double cth = 1.0, sth = 0.0, csh = 1.0, ssh = 0.0;
     double su = 0.0, sv = 0.0;
-    for (int k = 0; k < 7; k++) {
+    for (int k = 0; k < NH; k++) {
         const double cth1 = cth * ct - sth * st, sth1 = sth * ct + cth * st;
         const double csh1 = csh * cs - ssh * ss, ssh1 = ssh * cs + csh * ss;
         cth = cth1;
@@ -452,8 +536,8 @@ void harmonic_periodic_terms(const HarmonicFirst *h, double mu, double nu, doubl
         csh = csh1;
         ssh = ssh1;
         const double ic = (sth + ssh) / (k + 1), is = (csh - cth) / (k + 1);
-        su += a[0][k] * ic + b[0][k] * is;
-        sv += a[1][k] * ic + b[1][k] * is;
+        su += coef[0][0][k] * ic + coef[0][1][k] * is;
+        sv += coef[1][0][k] * ic + coef[1][1][k] * is;
     }
     *u = su;
     *v_nu2 = sv;

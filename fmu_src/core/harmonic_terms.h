@@ -6,9 +6,13 @@
  * of the first approximation with six harmonics; m1 = m11..m16, m2 = m21..m26,
  * s = sin(latitude). */
 void ng_harm_averaged(const double m1[6], const double m2[6], double s, double b[6], double g[6]);
-/* mu' = F + sum_h a[0][h-1] cos(h theta) + b[0][h-1] sin(h theta), likewise nu^2 sigma'
- * with row 1 (h = 1 ... 7), at (mu, nu); s, c = sin, cos(latitude). */
-void ng_harm_periodic(const double m1[6], const double m2[6], double s, double c, double mu, double nu, double a[2][7], double b[2][7]);
+/* mu' = F + sum_h a_h cos(h theta) + b_h sin(h theta) (row 0), likewise nu^2 sigma'
+ * (row 1), h = 1 ... NG_HARM_PERIODIC_H: a_h (part 0), b_h (part 1) are
+ * nu^(h mod 2) sum_d p[row][part][h - 1][d] mu^d (d <= NG_HARM_PERIODIC_DEGREE);
+ * s, c = sin, cos(latitude). */
+#define NG_HARM_PERIODIC_H 6
+#define NG_HARM_PERIODIC_DEGREE 7
+void ng_harm_periodic_poly(const double m1[6], const double m2[6], double s, double c, double p[2][2][NG_HARM_PERIODIC_H][NG_HARM_PERIODIC_DEGREE + 1]);
 /* The torque A(c)(up x k) + B(c)(up - c k) at tau = 0, up = (c, 0, s): for each
  * component (w, wb, z) = (m_x + i m_y, m_x - i m_y, m_z) (row) the coefficients of
  * w^a wb^b z^c (w = k1 + i k2, wb = k1 - i k2, z = k3, a + b + c <=
