@@ -88,9 +88,8 @@ static void predict(int method, States *s, double tau, double k[3], double *sigm
     default: {
         AxisSample a;
         status = drift_propagator_sample(&s->dp, tau, &a);
-        drift_sample_geometry(&a);
         for (int i = 0; i < 3; i++) k[i] = a.k[i];
-        *sigma = a.sigma;
+        *sigma = drift_sample_azimuth(&a); /* as NGCompensator: k and sigma */
     }
     }
     if (status != DOP853_OK) {

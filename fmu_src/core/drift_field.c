@@ -2,6 +2,20 @@
 
 #include <math.h>
 
+/* sum_j x[j] U_j(c) = sum_k p[k] c^k: U_j = 2c U_{j-1} - U_{j-2} in integer coefficients. */
+static void chebyshev_to_powers(const double x[DRIFT_HARMONICS], double p[DRIFT_HARMONICS]) {
+    double u[DRIFT_HARMONICS][DRIFT_HARMONICS] = {{0.0}};
+    u[0][0] = 1.0;
+    u[1][1] = 2.0;
+    for (int j = 2; j < DRIFT_HARMONICS; j++)
+        for (int k = 0; k < DRIFT_HARMONICS; k++)
+            u[j][k] = (k > 0 ? 2.0 * u[j - 1][k - 1] : 0.0) - u[j - 2][k];
+    for (int k = 0; k < DRIFT_HARMONICS; k++) {
+        p[k] = 0.0;
+        for (int j = 0; j < DRIFT_HARMONICS; j++) p[k] += x[j] * u[j][k];
+    }
+}
+
 void drift_field_init(DriftField *field, double m11, double m12, double m21, double m22, double latitude) {
     field->m11 = m11;
     field->m12 = m12;
@@ -21,6 +35,8 @@ void drift_field_init(DriftField *field, double m11, double m12, double m21, dou
     field->alpha[1] = -m12;
     field->beta[0] = m21;
     field->beta[1] = -m22;
+    chebyshev_to_powers(field->alpha, field->a_power);
+    chebyshev_to_powers(field->beta, field->b_power);
 }
 
 void drift_field_set_harmonics(DriftField *field, const double m1[DRIFT_HARMONICS], const double m2[DRIFT_HARMONICS]) {
@@ -35,6 +51,8 @@ void drift_field_set_harmonics(DriftField *field, const double m1[DRIFT_HARMONIC
         field->beta[j] = sign * m2[j];
         if (j >= 2 && (m1[j] != 0.0 || m2[j] != 0.0)) field->n_harmonics = j + 1;
     }
+    chebyshev_to_powers(field->alpha, field->a_power);
+    chebyshev_to_powers(field->beta, field->b_power);
 }
 
 void drift_field_ab(const DriftField *field, double c, double *a, double *b) {

@@ -30,6 +30,8 @@ typedef struct {
      * two-harmonic formula, bit for bit. */
     int n_harmonics;
     double alpha[DRIFT_HARMONICS], beta[DRIFT_HARMONICS];
+    /* the same A and B in powers of c: A(c) = sum_k a_power[k] c^k (drift_field_set_harmonics) */
+    double a_power[DRIFT_HARMONICS], b_power[DRIFT_HARMONICS];
     DriftForce force;
 } DriftField;
 
@@ -39,7 +41,7 @@ void drift_field_init(DriftField *field, double m11, double m12, double m21, dou
  * field made by drift_field_init; n_harmonics becomes the highest j with a non-zero
  * coefficient, at least 2. */
 void drift_field_set_harmonics(DriftField *field, const double m1[DRIFT_HARMONICS], const double m2[DRIFT_HARMONICS]);
-/* A(c) and B(c) of harmonics.md (Clenshaw's recurrence over n_harmonics terms). */
+/* A(c) and B(c) of harmonics.md (drift_field_ab_inline). */
 void drift_field_ab(const DriftField *field, double c, double *a, double *b);
 
 /* Puts the field on a moving base with f over the segment from tau0 as in DriftForce
@@ -62,26 +64,18 @@ void drift_torque(const DriftField *field, const double up[3], const double k[3]
 /* Right-hand side in the form the integrator takes; ctx is a const DriftField *. */
 void drift_rhs(double tau, const double *k, double *dk_dtau, const void *ctx);
 
-/* A(c), B(c) by Clenshaw's recurrence for sum_j x_j U_j(c): b_j = x_j + 2c b_{j+1} - b_{j+2},
- * the sum is b_0 (drift_field_ab, inline for the integrator's stages). x_j - b_{j+2} first:
- * it does not wait for b_{j+1}, so each term adds one multiplication and one addition to the
- * chain that starts at c (a stage's critical path). It always runs over
- * all DRIFT_HARMONICS terms, so the loop unrolls: the terms above n_harmonics are zero and
- * leave b_j zero (0 + 2c * 0 - 0 is +0 whatever the sign of c), so the sum is the same bits
- * as the recurrence from the highest non-zero term. */
+/* A(c), B(c) for the integrator's stages (drift_field_ab): the polynomials of degree 5 in
+ * powers of c by Estrin's scheme, (p0 + p1 c) + (c^2 (p2 + p3 c) + c^4 (p4 + p5 c)): three
+ * multiplications and additions after c on a stage's critical path, where Clenshaw's
+ * recurrence b_j = x_j + 2c b_{j+1} - b_{j+2} (drift_jacobian.c) chains six. It always runs
+ * over all DRIFT_HARMONICS terms: the coefficients above n_harmonics are zero. In [-1, 1]
+ * the power form loses at most sum_k |p_k| / |x_j| <= 70 (U_5 = 32 c^5 - 32 c^3 + 6 c) units
+ * of rounding of a coefficient x_j to cancellation, ~1e-14 of the torque. */
 static inline void drift_field_ab_inline(const DriftField *field, double c, double *a, double *b) {
-    const double two_c = 2.0 * c;
-    double a1 = 0.0, a2 = 0.0, b1 = 0.0, b2 = 0.0;
-    for (int j = DRIFT_HARMONICS - 1; j >= 0; j--) {
-        const double a0 = (field->alpha[j] - a2) + two_c * a1;
-        const double b0 = (field->beta[j] - b2) + two_c * b1;
-        a2 = a1;
-        a1 = a0;
-        b2 = b1;
-        b1 = b0;
-    }
-    *a = a1;
-    *b = b1;
+    const double *p = field->a_power, *q = field->b_power;
+    const double c2 = c * c, c4 = c2 * c2;
+    *a = (p[0] + p[1] * c) + (c2 * (p[2] + p[3] * c) + c4 * (p[4] + p[5] * c));
+    *b = (q[0] + q[1] * c) + (c2 * (q[2] + q[3] * c) + c4 * (q[4] + q[5] * c));
 }
 
 /* A(c) and B(c) of the torque: the two-harmonic formula (the bits of the original model),

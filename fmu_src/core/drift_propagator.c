@@ -162,17 +162,17 @@ Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, 
     return dop853_init(&p->ode, 3, 0.0, p->k0, tolerance, tolerance, DRIFT_MAX_STEP, drift_rhs, &p->field);
 }
 
-void drift_sample_geometry(AxisSample *a) {
-    a->rho = axis_polar_distance(a->k);
-    if (a->initial) {
-        a->sigma = a->anchor.sigma;
-        a->drift_angle = 0.0;
-        return;
-    }
+double drift_sample_azimuth(const AxisSample *a) {
+    if (a->initial) return a->anchor.sigma;
     AzimuthAnchor here;
     anchor_next(&a->anchor, a->k, &here);
-    a->sigma = anchor_azimuth(&here);
-    a->drift_angle = great_circle_angle(a->k, a->k0);
+    return anchor_azimuth(&here);
+}
+
+void drift_sample_geometry(AxisSample *a) {
+    a->rho = axis_polar_distance(a->k);
+    a->sigma = drift_sample_azimuth(a);
+    a->drift_angle = a->initial ? 0.0 : great_circle_angle(a->k, a->k0);
 }
 
 void drift_propagator_set_stop(DriftPropagator *p, double tau_stop) { dop853_set_stop(&p->ode, tau_stop); }

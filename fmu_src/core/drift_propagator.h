@@ -89,5 +89,7 @@ Dop853Status drift_propagator_set_field(DriftPropagator *p, const DriftField *fi
 void drift_sincos_small(double x, double *sin_x, double *cos_x);
 /* rho, sigma and drift_angle of a sample from its k: two atan2, a hypot and a cross product. */
 void drift_sample_geometry(AxisSample *a);
+/* The sigma of drift_sample_geometry alone (one atan2): for a caller that needs k and sigma. */
+double drift_sample_azimuth(const AxisSample *a);
 
 #endif

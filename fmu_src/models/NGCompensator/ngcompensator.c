@@ -286,9 +286,9 @@ static Dop853Status fixed_do_step(ModelState *state, double tau, double t_end, d
     case COMPENSATIONMETHOD_NUMERICAL: {
         AxisSample a;
         status = drift_propagator_sample(&state->numerical, tau, &a);
-        if (status == DOP853_OK) drift_sample_geometry(&a);
+        if (status != DOP853_OK) break;
         for (int i = 0; i < 3; i++) k[i] = a.k[i];
-        *sigma = a.sigma;
+        *sigma = drift_sample_azimuth(&a); /* rho_hat from k when it is read */
         break;
     }
     default:
