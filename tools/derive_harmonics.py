@@ -191,7 +191,7 @@ def periodic_polynomials() -> list[tuple[int, int, int, list[sp.Expr]]]:
                 expr = series.get(h, (sp.Integer(0), sp.Integer(0)))[part]
                 expr = sp.expand(expr / NU ** (h % 2))
                 if expr.has(NU):
-                    raise ValueError(f"row {row}, h = {h}: not nu^(h mod 2) times a polynomial in mu")
+                    raise ValueError(f"row {row}, h = {h}: not nu^(h mod 2) times a polynomial")
                 coeffs = sp.Poly(expr, MU).all_coeffs()[::-1] if expr != 0 else [sp.Integer(0)]
                 if len(coeffs) > PERIODIC_DEGREE + 1:
                     raise ValueError(f"row {row}, h = {h}: degree above {PERIODIC_DEGREE}")
