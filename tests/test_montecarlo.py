@@ -247,6 +247,72 @@ def test_streaming_percentiles_are_within_the_stated_accuracy() -> None:
     assert 0.005 < mc.RELATIVE_ACCURACY < 0.006
 
 
+def test_bin_edges_are_where_bin_index_steps() -> None:
+    """Each edge is the first double of its bin: bin_index steps there and nowhere among the
+    64 doubles on either side; the edges are 1e-4 * 10^(j / 200) arcsec to rounding."""
+    edges = mc.bin_edges()
+    assert len(edges) == mc.N_BINS - 1
+    window = np.arange(-64, 64)
+    near = (edges.view(np.int64)[:, None] + window).view(np.float64)
+    expected = np.arange(1, mc.N_BINS)[:, None] - (window < 0)
+    np.testing.assert_array_equal(mc.bin_index(near), expected)
+    j = np.arange(mc.N_BINS - 1)
+    nominal = mc.HISTOGRAM_LOW_ARCSEC * 10.0 ** (j / mc.BINS_PER_DECADE)
+    np.testing.assert_allclose(edges, nominal, rtol=1e-13, atol=0)
+    assert edges[0] == mc.HISTOGRAM_LOW_ARCSEC
+
+
+def test_histogram_in_c_counts_as_numpy(binaries: mc.Binaries) -> None:
+    """The batch runner's binning gives ResidualHistogram.sparse's (index, count) pairs bit
+    for bit: on the doubles next to every edge, zeros, values below the first bin, pi rad
+    and beyond, log-uniform values over the whole range with ties; it refuses a NaN or a
+    negative value, naming it."""
+    edges = mc.bin_edges()
+    rng = np.random.default_rng(11)
+    near = (edges.view(np.int64)[:, None] + np.arange(-3, 4)).view(np.float64).ravel()
+    special = [0.0, 5e-324, 1e-300, 0.5 * mc.HISTOGRAM_LOW_ARCSEC, mc.HISTOGRAM_LOW_ARCSEC,
+               mc.HISTOGRAM_HIGH_ARCSEC, 1e7, 1e300]
+    log_uniform = 10 ** rng.uniform(-6, 6.5, 40_000)
+    values = np.concatenate([near, special, log_uniform, np.round(log_uniform[:3000], 2)])
+    values = rng.permutation(values)[: len(values) // 13 * 13].reshape(-1, 13)
+    runner = mc.BatchRunner(binaries)
+    try:
+        for rows in (values, values[:1], values[:, :1], values[:37, 5:]):
+            index, count = runner.histogram(rows)
+            expected_index, expected_count = mc.ResidualHistogram.sparse(rows)
+            assert index.dtype == expected_index.dtype
+            assert count.dtype == expected_count.dtype
+            np.testing.assert_array_equal(index, expected_index)
+            np.testing.assert_array_equal(count, expected_count)
+        assert int(count.sum()) == rows.size
+        for bad in (np.nan, -1e-9, np.inf):
+            broken = values[:4].copy()
+            broken[2, 3] = bad
+            with pytest.raises(mc.MonteCarloError, match=rf"value \[2, 3\] = {bad:g}"):
+                runner.histogram(broken)
+    finally:
+        runner.close()
+
+
+def test_batch_files_hold_the_arrays_exactly(tmp_path: Path) -> None:
+    """A batch file (zlib level 1) reads back as the same arrays, dtypes and shapes."""
+    rng = np.random.default_rng(2)
+    batch = {"run": np.arange(5, 9), "m_true": rng.normal(size=(4, 12)),
+             "clipped": np.array([0, 3, 0, 1 << 20], dtype=np.uint32),
+             "hist_index": rng.integers(0, 10**6, 1000).astype(np.int32),
+             "seconds": np.array(1.25)}
+    path = mc.batch_path(tmp_path, 5, 9)
+    mc._save_batch(path, "abc", batch)
+    with np.load(path) as data:
+        assert sorted(data.files) == sorted(["fingerprint", *batch])
+        assert str(data["fingerprint"]) == "abc"
+        for key, value in batch.items():
+            assert data[key].dtype == value.dtype
+            assert data[key].shape == value.shape
+            np.testing.assert_array_equal(data[key], value)
+    assert not list(tmp_path.glob("batches/*.part.npz"))
+
+
 def test_study_percentiles_match_exact_ones_at_ten_thousand_runs(
         fmus: Path, binaries: mc.Binaries, tmp_path: Path, client) -> None:
     """The study's percentiles.csv against numpy.percentile on every residual of the same

@@ -23,13 +23,20 @@
  * readings k_meas (instead of k) are set as the compensator's k_meas, and the residual is
  * the angle between the reading and k_hat (as ngfmu.run.system's residual).
  *
+ * ngb_histogram counts residuals into the Monte Carlo histogram's bins
+ * (ngfmu.run.montecarlo.ResidualHistogram): the bin of a value is the number of the
+ * caller's bin edges at or below it, so the counts are those of the caller's own binning
+ * whatever this library's log10 would round to. It needs no handle.
+ *
  * Not thread-safe per handle: use one handle per thread.
  */
 #define _POSIX_C_SOURCE 200809L
 
 #include <dlfcn.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -122,6 +129,9 @@ NGB_EXPORT int ngb_run(NgbHandle *handle, size_t n, const double *m_true, const 
                        const double *sigma0, const double *times, size_t n_steps,
                        size_t output_every, double *residual, char *message,
                        size_t message_size);
+NGB_EXPORT int ngb_histogram(const double *values, size_t n_rows, size_t n_columns,
+                             const double *edges, size_t n_edges, int *index, int *count,
+                             size_t *n_pairs, char *message, size_t message_size);
 NGB_EXPORT int ngb_axis(NgbHandle *handle, int method, const double *m, double latitude,
                         double rho0, double sigma0, double tolerance, const double *times,
                         size_t n_times, double *k, char *message, size_t message_size);
@@ -455,5 +465,131 @@ int ngb_axis(NgbHandle *handle, int method, const double *m, double latitude, do
         CHECK(model, model->fmi.GetReal(model->component, axis, 3, k + 3 * i), "fmi2GetReal (k)");
     }
     CHECK(model, model->fmi.Terminate(model->component), "fmi2Terminate");
+    return 0;
+}
+
+/* ---- the histogram of the residuals ---------------------------------------------------- */
+
+/* Keys of the lookup table: the bits of a positive double shifted so that a key spans
+ * 2^-NGB_KEY_BITS of an octave (256 per octave: 0.27 % wide, under a quarter of a bin of
+ * 200 per decade, 1.16 %), so a key's values lie in at most two bins. */
+#define NGB_KEY_BITS 8
+#define NGB_MAX_KEYS (1u << 22) /* edges spanning up to 2^14 octaves */
+/* Columns counted together (8 doubles: a cache line of a row). */
+#define NGB_BLOCK 8
+
+static uint64_t key_of(double x) {
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    return bits >> (52 - NGB_KEY_BITS);
+}
+
+/* The smallest double of a key (positive doubles: key k spans the bit patterns
+ * k << shift ... ((k + 1) << shift) - 1, in increasing order of value). */
+static double key_start(uint64_t key) {
+    const uint64_t bits = key << (52 - NGB_KEY_BITS);
+    double x;
+    memcpy(&x, &bits, sizeof x);
+    return x;
+}
+
+/* The bin of x >= 0: the number of edges <= x (see ngb_histogram). */
+static size_t bin_of(double x, const double *edges, size_t n_edges, const unsigned *below,
+                     uint64_t first_key) {
+    if (x < edges[0]) return 0;
+    if (x >= edges[n_edges - 1]) return n_edges;
+    size_t bin = below[key_of(x) - first_key];
+    bin += x >= edges[bin]; /* a key holds at most one edge: no branch to mispredict */
+    while (x >= edges[bin]) bin++; /* (in case it held more) stops at the last edge, > x */
+    return bin;
+}
+
+/* values: n_rows x n_columns (row-wise), each finite and >= 0; edges: n_edges > 0, finite,
+ * > 0 and strictly increasing. The bin of a value is the number of edges at or below it
+ * (0 below edges[0], n_edges from the last edge on); the counts of column c and bin j have
+ * the flat index c * (n_edges + 1) + j. Writes the nonzero counts in increasing order of
+ * their flat index, *n_pairs of them, into index and count (room for n_rows * n_columns
+ * each). */
+int ngb_histogram(const double *values, size_t n_rows, size_t n_columns, const double *edges,
+                  size_t n_edges, int *index, int *count, size_t *n_pairs, char *message,
+                  size_t message_size) {
+    if (!values || !edges || !index || !count || !n_pairs || n_edges == 0) {
+        report(message, message_size, "ngb_histogram: a required argument is NULL or n_edges is 0");
+        return 1;
+    }
+    *n_pairs = 0;
+    const size_t n_bins = n_edges + 1;
+    if (n_columns > 0 && n_bins > (size_t)INT_MAX / n_columns) {
+        report(message, message_size, "ngb_histogram: %zu columns of %zu bins overflow the int indices",
+               n_columns, n_bins);
+        return 1;
+    }
+    for (size_t j = 0; j < n_edges; j++) {
+        if (!isfinite(edges[j]) || !(edges[j] > 0.0) || (j > 0 && !(edges[j] > edges[j - 1]))) {
+            report(message, message_size, "ngb_histogram: edges must be finite, > 0 and increasing "
+                   "(edges[%zu] = %g)", j, edges[j]);
+            return 1;
+        }
+    }
+    for (size_t i = 0; i < n_rows * n_columns; i++) {
+        if (!(values[i] >= 0.0) || !isfinite(values[i])) {
+            report(message, message_size, "ngb_histogram: value [%zu, %zu] = %g is not finite and >= 0",
+                   i / n_columns, i % n_columns, values[i]);
+            return 1;
+        }
+    }
+    const uint64_t first_key = key_of(edges[0]), n_keys = key_of(edges[n_edges - 1]) - first_key + 1;
+    if (n_keys > NGB_MAX_KEYS) {
+        report(message, message_size, "ngb_histogram: the edges span %g to %g, more than 2^14 octaves",
+               edges[0], edges[n_edges - 1]);
+        return 1;
+    }
+    /* below[k]: the number of edges below the smallest double of key first_key + k;
+     * block: the counts of NGB_BLOCK columns, zero again after each block (a block's values
+     * of a row are one cache line) */
+    unsigned *below = malloc(n_keys * sizeof *below);
+    int *block = calloc(NGB_BLOCK * n_bins, sizeof *block);
+    if (!below || !block) {
+        free(below);
+        free(block);
+        report(message, message_size, "ngb_histogram: out of memory");
+        return 1;
+    }
+    for (size_t k = 0, j = 0; k < n_keys; k++) {
+        const double start = key_start(first_key + k);
+        while (j < n_edges && edges[j] < start) j++;
+        below[k] = (unsigned)j;
+    }
+    size_t pairs = 0;
+    for (size_t c0 = 0; c0 < n_columns; c0 += NGB_BLOCK) {
+        const size_t width = n_columns - c0 < NGB_BLOCK ? n_columns - c0 : NGB_BLOCK;
+        size_t lowest[NGB_BLOCK], highest[NGB_BLOCK];
+        for (size_t b = 0; b < width; b++) {
+            lowest[b] = n_bins;
+            highest[b] = 0;
+        }
+        for (size_t r = 0; r < n_rows; r++) {
+            const double *x = values + r * n_columns + c0;
+            for (size_t b = 0; b < width; b++) {
+                const size_t bin = bin_of(x[b], edges, n_edges, below, first_key);
+                block[b * n_bins + bin]++;
+                if (bin < lowest[b]) lowest[b] = bin;
+                if (bin > highest[b]) highest[b] = bin;
+            }
+        }
+        for (size_t b = 0; b < width; b++) {
+            int *column = block + b * n_bins;
+            for (size_t j = lowest[b]; j <= highest[b] && j < n_bins; j++) {
+                if (!column[j]) continue;
+                index[pairs] = (int)((c0 + b) * n_bins + j);
+                count[pairs] = column[j];
+                column[j] = 0;
+                pairs++;
+            }
+        }
+    }
+    free(below);
+    free(block);
+    *n_pairs = pairs;
     return 0;
 }

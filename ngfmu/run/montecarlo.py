@@ -73,6 +73,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import functools
 import hashlib
 import io
 import json
@@ -237,9 +238,10 @@ def sample_inputs(scenario: Scenario, config: MonteCarloConfig, start: int,
     h = len(names) - len(COEFFICIENTS)
     draws = np.empty((n, _DRAWS + 2 * h))
     for j, rng in enumerate(run_generators(config.seed, start, stop)):
-        draws[j, :_DRAWS - 1] = rng.standard_normal(_DRAWS - 1)
+        rng.standard_normal(out=draws[j, :_DRAWS - 1])
         draws[j, _DRAWS - 1] = rng.random()
-        draws[j, _DRAWS:] = rng.standard_normal(2 * h)
+        if h:
+            rng.standard_normal(out=draws[j, _DRAWS:])
     gyro = np.array([scenario.gyro[m] for m in names])
     bias = np.array([scenario.compensator[m] for m in names]) - gyro
     z_true = np.hstack([draws[:, 0:4], draws[:, _DRAWS:_DRAWS + h]])
@@ -297,6 +299,26 @@ def bin_index(arcsec: np.ndarray) -> np.ndarray:
     index[values < HISTOGRAM_LOW_ARCSEC] = 0
     np.clip(index, 0, N_BINS - 1, out=index)
     return index.astype(np.int64)
+
+
+@functools.cache
+def bin_edges() -> np.ndarray:
+    """The lower edge (arcsec) of bins 1 .. N_BINS - 1 as :func:`bin_index` draws them: the
+    smallest double that it puts in each bin or above (found by bisection on the bits of
+    the doubles, whose order is that of the values), so that counting the edges at or
+    below a value gives its bin index, bit for bit whatever numpy's log10 rounds to. Read
+    only; computed once per process."""
+    targets = np.arange(1, N_BINS)
+    low = np.zeros(len(targets), dtype=np.int64)  # the bits of 0.0, in bin 0
+    high = np.full(len(targets), np.float64(HISTOGRAM_HIGH_ARCSEC).view(np.int64))
+    while np.any(high - low > 1):
+        middle = low + (high - low) // 2
+        above = bin_index(middle.view(np.float64)) >= targets
+        high = np.where(above, middle, high)
+        low = np.where(above, low, middle)
+    edges = high.view(np.float64)
+    edges.flags.writeable = False
+    return edges
 
 
 def bin_centres() -> np.ndarray:
@@ -500,6 +522,10 @@ class BatchRunner:
             self._lib.ngb_set_noise.argtypes = [
                 ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_void_p, ctypes.c_void_p,
                 ctypes.c_char_p, ctypes.c_size_t]
+            self._lib.ngb_histogram.restype = ctypes.c_int
+            self._lib.ngb_histogram.argtypes = [
+                _DOUBLES, ctypes.c_size_t, ctypes.c_size_t, _DOUBLES, ctypes.c_size_t, _INTS,
+                _INTS, ctypes.POINTER(ctypes.c_size_t), ctypes.c_char_p, ctypes.c_size_t]
             self._lib.ngb_run.restype = ctypes.c_int
             self._lib.ngb_run.argtypes = [
                 ctypes.c_void_p, ctypes.c_size_t, _DOUBLES, _DOUBLES, _INTS, _DOUBLES,
@@ -556,6 +582,22 @@ class BatchRunner:
                 raise MonteCarloError(self._message.value.decode(errors="replace"))
         return residual
 
+    def histogram(self, arcsec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ResidualHistogram.sparse` of residuals (runs, times) in arcsec (finite,
+        >= 0), counted in C in one call: the same (flat index, count) pairs, bit for bit."""
+        arcsec = np.ascontiguousarray(arcsec, dtype=np.float64)
+        n_runs, n_times = arcsec.shape
+        edges = np.ascontiguousarray(bin_edges())
+        index = np.empty(arcsec.size, dtype=np.intc)
+        count = np.empty(arcsec.size, dtype=np.intc)
+        n_pairs = ctypes.c_size_t()
+        with self._lock:
+            if self._lib.ngb_histogram(arcsec, n_runs, n_times, edges, len(edges), index, count,
+                                       ctypes.byref(n_pairs), self._message,
+                                       len(self._message)):
+                raise MonteCarloError(self._message.value.decode(errors="replace"))
+        return (index[:n_pairs.value].astype(np.int32), count[:n_pairs.value].astype(np.int32))
+
     def close(self) -> None:
         """Free the instances (the FMU libraries are unloaded)."""
         with self._lock:
@@ -597,7 +639,7 @@ def run_batch(scenario: Scenario, config: MonteCarloConfig, binaries: Binaries, 
     if not np.isfinite(residual).all():
         bad = int(np.flatnonzero(~np.isfinite(residual).all(axis=1))[0])
         raise MonteCarloError(f"run {start + bad}: a residual is not finite")
-    index, count = ResidualHistogram.sparse(residual)
+    index, count = runner.histogram(residual)
     return {**inputs, "max_residual": residual.max(axis=1), "final_residual": residual[:, -1],
             "hist_index": index, "hist_count": count, "hist_min": residual.min(axis=0),
             "hist_max": residual.max(axis=0),
@@ -631,10 +673,21 @@ def batch_path(out_dir: Path, start: int, stop: int) -> Path:
     return out_dir / "batches" / f"runs_{start}-{stop}.npz"
 
 
+BATCH_COMPRESSION_LEVEL = 1
+"""zlib level of the batch files: the fastest (the client compresses every batch beside the
+workers; level 6, numpy's savez_compressed, takes 4.5 times as long for files 6 % smaller)."""
+
+
 def _save_batch(path: Path, stamp: str, result: dict[str, np.ndarray]) -> None:
+    """The arrays of a batch as an .npz file (what np.savez_compressed writes, at
+    :data:`BATCH_COMPRESSION_LEVEL`), written to a temporary name and moved into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".part.npz")
-    np.savez_compressed(tmp, fingerprint=np.array(stamp), **result)
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED,
+                         compresslevel=BATCH_COMPRESSION_LEVEL) as archive:
+        for name, array in {"fingerprint": np.array(stamp), **result}.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
     os.replace(tmp, path)
 
 
