@@ -167,7 +167,7 @@ static int allowed(Instance *inst, const char *function, int modes) {
         return 0;
     }
     if (inst->s.mode & modes) {
-        log_message(inst, LOG_CALLS, fmi2OK, "%s", function);
+        if (inst->log_enabled[LOG_CALLS]) log_message(inst, LOG_CALLS, fmi2OK, "%s", function);
         return 1;
     }
     if (inst->s.mode == MODE_FATAL) return 0;

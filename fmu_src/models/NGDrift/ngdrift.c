@@ -133,9 +133,31 @@ ModelStatus model_set_input_derivative(ModelState *state, int input_vr, int orde
     return MODEL_OK;
 }
 
+static ModelStatus sample_failed(const ModelState *state, double t_end, Dop853Status status, const ModelEnv *env) {
+    char text[200];
+    snprintf(text, sizeof text, "fmi2DoStep: integration to t = %.17g s failed at tau = %.17g: %s", t_end,
+             state->propagator.ode.t, dop853_status_message(status));
+    env->log(env, MODEL_LOG_ERROR, text);
+    return MODEL_ERROR;
+}
+
+/* The fixed base without pick-off noise and random drift (the defaults): the axis alone,
+ * with no field segments to cut, and the reading is k (what the general path below gives
+ * then, without its bookkeeping). */
+static ModelStatus fixed_quiet_step(ModelState *state, ModelValues *values, double tau, double t_end,
+                                    const ModelEnv *env) {
+    Dop853Status status = drift_propagator_sample(&state->propagator, tau, &state->sample);
+    if (status != DOP853_OK) return sample_failed(state, t_end, status, env);
+    write_axis(values, &state->sample);
+    ngdrift_noise_quiet_reading(state, values, state->sample.k);
+    state->geometry_stale = 1;
+    return MODEL_OK;
+}
+
 ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, const ModelEnv *env) {
     const double tau = state->earth_rate * (t_end - state->start_time);
     const int moving = values->integer[I_base] == BASE_MOVING;
+    if (!moving && ngdrift_noise_quiet(state, values)) return fixed_quiet_step(state, values, tau, t_end, env);
     /* On a moving base the step is one segment of f, cut further at the random drift's
      * updates: no integrator step may cross either. */
     if (moving) {
@@ -149,13 +171,7 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
     }
     AxisSample a;
     Dop853Status status = drift_propagator_sample(&state->propagator, tau, &a);
-    if (status != DOP853_OK) {
-        char text[200];
-        snprintf(text, sizeof text, "fmi2DoStep: integration to t = %.17g s failed at tau = %.17g: %s", t_end,
-                 state->propagator.ode.t, dop853_status_message(status));
-        env->log(env, MODEL_LOG_ERROR, text);
-        return MODEL_ERROR;
-    }
+    if (status != DOP853_OK) return sample_failed(state, t_end, status, env);
     /* the geometry is computed when it is read (most importers read k only) */
     write_axis(values, &a);
     ngdrift_noise_at_point(state, values, &a);

@@ -182,6 +182,17 @@ ModelStatus ngdrift_noise_advance(ModelState *state, ModelValues *v, double t_en
     return MODEL_OK;
 }
 
+int ngdrift_noise_quiet(const ModelState *state, const ModelValues *v) {
+    /* the values the general path reads: the period and the drift as initialised */
+    return state->noise.pickoff_period == 0.0 && !state->noise.drift_on && v->real[R_pickoff_noise] == 0.0 &&
+           v->real[R_pickoff_resolution] == 0.0;
+}
+
+void ngdrift_noise_quiet_reading(ModelState *state, ModelValues *v, const double k[3]) {
+    state->noise.reading += 1;
+    write_reading(v, k); /* noise_reading with no noise and no resolution: k itself */
+}
+
 void ngdrift_noise_at_point(ModelState *state, ModelValues *v, const AxisSample *a) {
     NoiseState *n = &state->noise;
     if (n->pickoff_period > 0) return;

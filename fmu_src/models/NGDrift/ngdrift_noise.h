@@ -22,6 +22,13 @@ ModelStatus ngdrift_noise_advance(ModelState *state, ModelValues *v, double t_en
  * segment stops there too. */
 double ngdrift_noise_next_update_tau(const ModelState *state);
 
+/* No pick-off noise, resolution or period and no random drift (the defaults): every
+ * reading is the axis at its communication point, and no coefficient changes. */
+int ngdrift_noise_quiet(const ModelState *state, const ModelValues *v);
+
+/* ngdrift_noise_at_point when ngdrift_noise_quiet: the reading of the axis k, which is k. */
+void ngdrift_noise_quiet_reading(ModelState *state, ModelValues *v, const double k[3]);
+
 /* After the axis a at t_end is known: with pickoff_period 0, the reading of a. */
 void ngdrift_noise_at_point(ModelState *state, ModelValues *v, const AxisSample *a);
 
