@@ -54,7 +54,10 @@ number of runs. Bins: one for [0, 1e-4) arcsec, then 200 per decade (edges
 interpolated between the geometric centres of the bins that hold the two order
 statistics of numpy's default (linear) definition, so it is within
 ``0.58 % * exact + 5e-5 arcsec`` of ``numpy.percentile`` on all residuals
-(:data:`RELATIVE_ACCURACY`, :data:`ABSOLUTE_ACCURACY_ARCSEC`).
+(:data:`RELATIVE_ACCURACY`, :data:`ABSOLUTE_ACCURACY_ARCSEC`). A batch's residuals are
+counted in C in one call (:meth:`BatchRunner.histogram`) against the edges where
+:func:`bin_index` steps (:func:`bin_edges`), so the counts are those of
+:meth:`ResidualHistogram.sparse`, bit for bit.
 
 Resume and reuse. Each finished batch is kept as ``DIR/batches/runs_<start>-<stop>.npz``
 (the inputs, max and final residual, clipped flags and the histogram counts of runs
