@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from dataclasses import replace
 from functools import cache
 from pathlib import Path
 
@@ -28,9 +29,12 @@ from ngfmu.fmu.variables import BASE, COMPENSATION_METHOD
 from ngfmu.models.reference import great_circle_angle
 from ngfmu.models.vehicle import Leg, Vehicle, normal_gravity
 from ngfmu.run.driver import FmuInstance
+from ngfmu.run.scenario import load_scenario
+from ngfmu.run.system import run_driver
 from ngfmu.units import DAY, EARTH_RATE, KNOT, RAD_TO_ARCSEC
 
 R = math.radians
+ROOT = Path(__file__).resolve().parent.parent
 HOUR = 3600.0
 COEFFICIENTS = {"m11": 0.012, "m12": -0.007, "m21": 0.009, "m22": 0.011}
 LATITUDE0 = R(44.0)
@@ -45,10 +49,11 @@ G_REF = normal_gravity(LATITUDE0, 0.0)
 
 
 @cache
-def _track(fmu_dir: Path, days: float, interval: float = 60.0) -> np.ndarray:
+def _track(fmu_dir: Path, days: float, interval: float = 60.0, route: Vehicle = SHIP
+           ) -> np.ndarray:
     """NGVehicle's f and route point every ``interval`` s."""
     with FmuInstance(fmu_dir / "NGVehicle.fmu") as vehicle:
-        return vehicle.run(SHIP.start_values(), stop_time=days * DAY, output_interval=interval,
+        return vehicle.run(route.start_values(), stop_time=days * DAY, output_interval=interval,
                            outputs=["f_x", "f_y", "f_z", "latitude", "longitude"])
 
 
@@ -56,14 +61,14 @@ def _forces(track: np.ndarray) -> np.ndarray:
     return np.stack([track["f_x"], track["f_y"], track["f_z"]], axis=1)
 
 
-def _rhs(k: np.ndarray, f: np.ndarray, m: dict[str, float]) -> np.ndarray:
+def _rhs(k: np.ndarray, f: np.ndarray, m: dict[str, float], g_ref: float = G_REF) -> np.ndarray:
     """dk/dtau on the moving base (moving-base.md), two harmonics, force_exponent 1."""
     magnitude = float(np.linalg.norm(f))
     n = f / magnitude
     c = float(k @ n)
     a = m["m11"] - 2 * m["m12"] * c
     b = m["m21"] - 2 * m["m22"] * c
-    return magnitude / G_REF * (a * np.cross(n, k) + b * (n - c * k))
+    return magnitude / g_ref * (a * np.cross(n, k) + b * (n - c * k))
 
 
 def _k0() -> np.ndarray:
@@ -87,22 +92,23 @@ def _held_reference(forces: np.ndarray, steps: int) -> np.ndarray:
 
 
 @cache
-def _truth(fmu_dir: Path, days: float) -> np.ndarray:
-    """The axis every STEP s with f splined from minute samples (no sea motion: smooth)."""
-    track = _track(fmu_dir, days)
+def _truth(fmu_dir: Path, days: float, step: float = STEP, route: Vehicle = SHIP,
+           g_ref: float = G_REF) -> np.ndarray:
+    """The axis every ``step`` s with f splined from minute samples (no sea motion: smooth)."""
+    track = _track(fmu_dir, days, route=route)
     spline = CubicSpline(track["time"], _forces(track))
-    times = np.arange(0.0, days * DAY + 1.0, STEP)
-    sol = solve_ivp(lambda tau, k: _rhs(k, spline(tau / EARTH_RATE), COEFFICIENTS),
+    times = np.arange(0.0, days * DAY + 1.0, step)
+    sol = solve_ivp(lambda tau, k: _rhs(k, spline(tau / EARTH_RATE), COEFFICIENTS, g_ref),
                     (0.0, times[-1] * EARTH_RATE), _k0(), method="DOP853", rtol=1e-12,
                     atol=1e-13, t_eval=times * EARTH_RATE, max_step=0.05)
     return sol.y.T
 
 
 def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
-                **parameters: float) -> np.ndarray:
-    """k_hat every STEP s; on the moving base the inputs of each communication point from
-    ``track`` (sampled every STEP s or a divisor of it)."""
-    every = 1 if track is None else round(STEP / (track["time"][1] - track["time"][0]))
+                step: float = STEP, **parameters: float) -> np.ndarray:
+    """k_hat every ``step`` s; on the moving base the inputs of each communication point from
+    ``track`` (sampled every ``step`` s or a divisor of it)."""
+    every = 1 if track is None else round(step / (track["time"][1] - track["time"][0]))
     with FmuInstance(fmu) as inst:
         slave = inst.slave
         base = "fixed" if track is None else "moving"
@@ -123,18 +129,19 @@ def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
         set_inputs(0)
         slave.exitInitializationMode()
         out = [slave.getReal(vr_out)]
-        steps = round(days * DAY / STEP)
+        steps = round(days * DAY / step)
         for i in range(steps):
             set_inputs(i)
-            slave.doStep(i * STEP, STEP)
+            slave.doStep(i * step, step)
             out.append(slave.getReal(vr_out))
     return np.array(out)
 
 
-def _fixed_truth(fmu_dir: Path, days: float) -> np.ndarray:
+def _fixed_truth(fmu_dir: Path, days: float, step: float = STEP,
+                 latitude: float = LATITUDE0) -> np.ndarray:
     with FmuInstance(fmu_dir / "NGDrift.fmu") as drift:
-        r = drift.run({**COEFFICIENTS, **AXIS, "latitude": LATITUDE0}, stop_time=days * DAY,
-                      output_interval=STEP, outputs=["k_x", "k_y", "k_z"])
+        r = drift.run({**COEFFICIENTS, **AXIS, "latitude": latitude}, stop_time=days * DAY,
+                      output_interval=step, outputs=["k_x", "k_y", "k_z"])
     return np.stack([r["k_x"], r["k_y"], r["k_z"]], axis=1)
 
 
@@ -200,6 +207,59 @@ def test_second_on_the_ship_route_stays_within_twice_its_fixed_base_error(fmu_di
           f"{fixed:.2f} at the fixed base")
     assert fixed > 1.0  # the fixed-base error is the method's own, not a broken truth
     assert moving < 2.0 * fixed, (moving, fixed)
+
+
+AIRCRAFT_NORTH = Vehicle(latitude0=R(20.0), longitude0=R(10.0),
+                        legs=(Leg(R(0.0), 230.0, 7 * HOUR),))
+"""Due north at 230 m/s, height 0: phi' = 0.5 U, the latitude from 20 deg to 64 deg in 6 h."""
+
+
+def test_second_flying_north_as_at_the_fixed_base(fmu_dir):
+    """The slow latitude at second order (tools/derive_moving.py, claim 4): flying north at
+    230 m/s (phi'/U = 0.5) the re-anchoring's secular term of order m^2 phi' is about 5e-5
+    per radian of the Earth's turn; solved exactly it leaves second at its fixed-base error
+    (9.4 arcsec against 1.6 with a single fixed-point step). 10 s steps, 6 h."""
+    days, step = 0.25, 10.0
+    g_ref = normal_gravity(AIRCRAFT_NORTH.latitude0, 0.0)
+    fmu = fmu_dir / "NGCompensator.fmu"
+    track = _track(fmu_dir, days, step, AIRCRAFT_NORTH)
+    assert math.degrees(track["latitude"][-1]) > 60.0
+    moving = _compensate(fmu, "second", track, days, step, g_ref=g_ref,
+                         latitude=AIRCRAFT_NORTH.latitude0)
+    fixed = _compensate(fmu, "second", None, days, step, latitude=AIRCRAFT_NORTH.latitude0)
+    error = _arcsec(moving, _truth(fmu_dir, days, step, AIRCRAFT_NORTH, g_ref)).max()
+    own = _arcsec(fixed, _fixed_truth(fmu_dir, days, step, AIRCRAFT_NORTH.latitude0)).max()
+    print(f"second flying north, 6 h: {error:.2f} arcsec, {own:.2f} at the fixed base")
+    assert own > 0.3  # the method's own error, not a broken truth
+    assert error < 1.5 * own, (error, own)
+
+
+def _ship_example_error(fmu_dir: Path, **change: object) -> float:
+    """second's largest error (arcsec) against NGDrift over examples/ship.toml's ten days, as
+    ``ngfmu paper`` runs it: the calm route at 60 s steps (NGDrift fed f with its second
+    derivatives), or with ``change`` (``vehicle=None, latitude_deg=...``: a fixed base)."""
+    ship = load_scenario(ROOT / "examples" / "ship.toml")
+    assert ship.vehicle is not None
+    calm = replace(ship, vehicle=ship.vehicle.calm(), step_s=60.0, engine="driver",
+                   method="second")
+    if "vehicle" in change:
+        change = {"g_ref": None, "force_exponent": None, "step_s": 600.0, **change}
+    result = run_driver(replace(calm, **change), fmu_dir)
+    return float(np.max(result["residual"])) * RAD_TO_ARCSEC
+
+
+def test_second_on_the_ship_example_within_twice_its_fixed_base_error(fmu_dir):
+    """Issue 12's Done-when on examples/ship.toml (ten days at 20 kn from 40 deg N, calm): the
+    route against the fixed base at the start, and beside it the fixed base at the route's
+    southern and northern latitudes (30 and 50 deg), where the method's own error is larger."""
+    route = _ship_example_error(fmu_dir)
+    fixed = {lat: _ship_example_error(fmu_dir, vehicle=None, latitude_deg=lat)
+             for lat in (40.0, 30.0, 50.0)}
+    print(f"second on examples/ship.toml, 10 days calm: {route:.2f} arcsec; fixed base at "
+          + ", ".join(f"{lat:g} deg: {e:.2f}" for lat, e in fixed.items()))
+    assert fixed[40.0] > 1.0
+    assert route < 2.0 * fixed[40.0], (route, fixed)
+    assert route < min(fixed[30.0], fixed[50.0]), (route, fixed)
 
 
 @pytest.mark.parametrize("method", ["first", "improved"])

@@ -4,7 +4,9 @@ Each claim of the module's docstring: the first-order averaged equation in the v
 phase is (3.1) times the torque's scale, the second-order terms scale with r s^2 (against
 the fixed-base derivation of tools/derive_averaging.py, all four coefficients under
 NGFMU_SLOW=1: a minute and a half of sympy), the slow latitude adds no first-order secular
-term, and the waves' rectified torque (against a quadrature over the wave phase).
+term, the secular part of the exact re-anchoring at order m^2 phi' (against a numerical
+averaging of the printed scalar form), and the waves' rectified torque (against a
+quadrature over the wave phase).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+
+from ngfmu.models.reference import DriftParameters, scalar_rhs
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -143,3 +147,65 @@ def test_the_waves_rectify_as_derived():
         # the m12, m22 part is what does not scale with the torque at up
         only_quadratic = np.array(formula(*kk, *uu, *ee, 0.0, m[1], 0.0, m[3]), dtype=float)
         assert np.linalg.norm(only_quadratic) > 1e-4
+
+
+def _u1_numerical(mu: float, sigma: float, phi: float, m: tuple[float, ...], rs: float,
+                  n: int = 64) -> np.ndarray:
+    """u1 = r s U1 on a grid of n phases: the zero-mean antiderivative in psi of the
+    oscillating part of r s F, F the paper's printed scalar form (2.2)-(2.3) (reference.py),
+    by the discrete Fourier transform (exact for its harmonics 1, 2)."""
+    p = DriftParameters(*m, latitude=phi)
+    psi = np.arange(n) * 2 * math.pi / n
+    f = rs * np.array([scalar_rhs(t, mu, sigma, p) for t in psi]).T
+    c = np.fft.fft(f, axis=1)
+    k = np.fft.fftfreq(n, 1.0 / n)
+    c[:, 0] = 0.0
+    c[:, 1:] /= 1j * k[1:]
+    return np.fft.ifft(c, axis=1).real
+
+
+def _secular_numerical(mu: float, sigma: float, phi: float, m: tuple[float, ...],
+                       rs: float) -> tuple[np.ndarray, np.ndarray]:
+    """<(du1/dx)(du1/dphi)> and <(du1/dx) u1> by central differences and the phase mean."""
+    h = 1e-5
+    u = _u1_numerical(mu, sigma, phi, m, rs)
+
+    def diff(i: int) -> np.ndarray:
+        d = np.zeros(3)
+        d[i] = h
+        plus = _u1_numerical(mu + d[0], sigma + d[1], phi + d[2], m, rs)
+        minus = _u1_numerical(mu - d[0], sigma - d[1], phi - d[2], m, rs)
+        return (plus - minus) / (2 * h)
+
+    d_mu, d_sigma, d_phi = diff(0), diff(1), diff(2)
+    jac = np.stack([d_mu, d_sigma], axis=1)  # [component, variable, phase]
+    return (np.einsum("ijn,jn->i", jac, d_phi) / u.shape[1],
+            np.einsum("ijn,jn->i", jac, u) / u.shape[1])
+
+
+def test_the_continuity_secular_terms_against_a_numerical_averaging():
+    """Claim 4: the secular part of the exact re-anchoring, derived in sympy, against the
+    phase mean of finite differences of u1 computed from the printed scalar form, on
+    unequal mixed-sign coefficients, with r s != 1."""
+    secular = dm.continuity_secular_terms()
+    symbols = [dm.MU, dm.NU, dm.PHI, dm.M11, dm.M12, dm.M21, dm.M22, dm.R_, dm.S_]
+    formulas = {key: sp.lambdify(symbols, list(value)) for key, value in secular.items()}
+    m = (0.012, -0.007, 0.009, 0.011)
+    r, s = 0.93, 1.02
+    for mu, sigma, phi in ((0.64, 0.3, 0.7), (-0.31, -1.1, -0.45), (0.05, 2.0, 1.2)):
+        numerical = _secular_numerical(mu, sigma, phi, m, r * s)
+        for key, expected in zip(("phi", "rs"), numerical, strict=True):
+            derived = np.array(formulas[key](mu, math.sqrt(1 - mu * mu), phi, *m, r, s))
+            assert np.abs(derived).max() > 1e-6  # of order m^2
+            assert np.allclose(derived, expected, rtol=1e-6, atol=1e-13), (key, derived, expected)
+
+
+def test_the_continuity_secular_term_with_m11_alone():
+    """mu-bar' = r^2 s^2 m11^2 mu sin(2 phi) phi'/2, sigma-bar' = 0: the closed form the
+    docstring quotes."""
+    secular = dm.continuity_secular_terms()["phi"]
+    m11_only = {dm.M12: 0, dm.M21: 0, dm.M22: 0}
+    mu_rate, sigma_rate = (dm.reduce_nu(x.subs(m11_only)) for x in secular)
+    expected = dm.R_**2 * dm.S_**2 * dm.M11**2 * dm.MU * sp.sin(2 * dm.PHI) / 2
+    assert sp.simplify(mu_rate - expected) == 0
+    assert sigma_rate == 0

@@ -31,10 +31,24 @@ psi. Claims (each checked in the tests):
 4. Slowly varying phi (and r, s): x = xi + u1(xi, psi, phi) differentiates to an extra
    -(du1/dphi) phi' in xi'. It has zero mean over psi (u1 is zero-mean), so it adds no
    secular term at first order: it is a periodic correction of order m phi'/U (about
-   3e-4 m for 20 kn north), which the C sums step by step when it re-anchors K at each
-   communication point (the prediction at that instant kept continuous). Neglected: its
-   products with u1 (order m^2 phi'/U, secular at most m^2 phi'/U per unit tau), and
-   the change of r within a manoeuvre beyond the same re-anchoring.
+   3e-4 m for 20 kn north). The C applies it by re-anchoring K at each communication
+   point so that the predicted axis there does not jump. Done exactly (K solves
+   x(K; new) = x(K_old; old)), the re-anchoring is the rate
+       B = -(1 + du/dx)^-1 [(du/dphi) phi' + (du/dr) r' + (du/ds) s']
+   whose mean is the second-order secular term of the slow parameters,
+       <B> = <(du1/dx)(du1/dphi)> phi' + <(du1/dx) u1> (rs)'/(rs)   (+ O(m^3 phi')),
+   r^2 s^2 times polynomials in mu, sin phi, cos phi (continuity_secular_terms; with
+   m11 alone: mu-bar' = r^2 s^2 m11^2 mu sin(2 phi) phi'/2); the prediction then obeys
+   dx/dtau = s F(x) + O(m^3) whatever phi, r, s do (checked numerically in the tests, and
+   on the move against the full model in tests/test_moving_compensator.py). A single
+   fixed-point step K + x(K; old) - x(K; new) gives only -(du1/dphi) dphi and leaves out
+   <B>: about 2e-6 per radian of the Earth's turn for m ~ 1e-2 at 20 kn north, the 2.4x
+   of second's ten-day error on examples/ship.toml before the re-anchoring was solved.
+   Likewise the phase: the old parameters are taken at the phase the last prediction had
+   (extrapolated at the old rate), the new ones at the measured phase, so that learning
+   the vertical (the first step's unknown rates, a turn's tilt) does not move the axis.
+   Neglected: the change of r and of the tilt within a step (one step's lag of the
+   backward differences, of order m (phase error) per step).
 5. Waves: a tilt of the specific force by eps = eps0 sin(omega t) (omega >> U) about a
    horizontal axis e x up averages over the wave to m(up) + (eps0^2/4) d2m/deps2 + O(eps0^4).
    For the terms linear in n (m11, m21) d2m/deps2 = -m_lin(up): the torque shrinks by
@@ -144,6 +158,33 @@ def printed_first_approximation() -> tuple[sp.Expr, sp.Expr]:
             M11 * sphi - M12 * (3 * sphi**2 - 1) * MU)
 
 
+def mean_product(a: sp.Expr, b: sp.Expr) -> sp.Expr:
+    """<a b> over psi from the Laurent coefficients (sum of a_n b_-n), without expanding a b."""
+    ca, cb = coefficients(a), coefficients(b)
+    return sp.expand(sum(c * cb[-n] for n, c in ca.items() if -n in cb))
+
+
+def jacobian_mean(g: tuple[sp.Expr, ...], v: tuple[sp.Expr, ...]) -> tuple[sp.Expr, ...]:
+    """<(dg/dx) v> over psi, x = (mu, sigma), for g, v functions of psi - sigma (the mean is
+    then independent of sigma, and is taken at sigma = 0)."""
+    at0 = {SIGMA: 0}
+    w = [sp.expand(x.subs(at0)) for x in v]
+    return tuple(sp.expand(mean_product(sp.expand(d_mu(x).subs(at0)), w[0])
+                           + mean_product(sp.expand(sp.diff(x, SIGMA).subs(at0)), w[1]))
+                 for x in g)
+
+
+@functools.cache
+def continuity_secular_terms() -> dict[str, tuple[sp.Expr, sp.Expr]]:
+    """Claim 4: the secular part of the exact re-anchoring per unit tau, (mu', sigma'):
+    ``phi`` = <(du1/dx)(du1/dphi)> (times phi' = dphi/dtau) and ``rs`` = <(du1/dx) u1>
+    (times (rs)'/(rs)); u1 = r s U1 in the vertical's phase, as in the C. In mu and nu
+    (reduce_nu takes nu^2 = 1 - mu^2; the terms are polynomials in mu then)."""
+    u1 = moving_first_order()["u1"]
+    u_phi = tuple(sp.expand(sp.diff(x, PHI)) for x in u1)
+    return {"phi": jacobian_mean(u1, u_phi), "rs": jacobian_mean(u1, u1)}  # type: ignore[dict-item]
+
+
 def phi_term_mean() -> tuple[sp.Expr, sp.Expr]:
     """<d u1/d phi> over psi (claim 4: zero)."""
     u1 = moving_first_order()["u1"]
@@ -172,6 +213,10 @@ def main() -> None:
     a2 = moving_second_order_mean(f1, u1, a1)
     print("A2 per unit tau, m11 alone (claim 2):", [sp.factor(reduce_nu(x / R_)) for x in a2])
     print("<d u1/d phi> (claim 4):", phi_term_mean())
+    secular = continuity_secular_terms()
+    for key, label in (("phi", "phi'"), ("rs", "(rs)'/(rs)")):
+        for name, a in zip(("mu", "sigma"), secular[key], strict=True):
+            print(f"  secular {name}' per {label} (claim 4):", sp.factor(reduce_nu(a)))
 
 
 if __name__ == "__main__":

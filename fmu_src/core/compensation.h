@@ -156,8 +156,9 @@ Dop853Status second_approximation_axis(SecondApproximation *sa, double tau, doub
  * i.e. the fixed-base construction in theta with the coefficients r s m, the rate divided by r.
  * phi is linear in tau over a communication step in the averaged equation (stepped by DOP853);
  * the periodic terms hold the step's phi, r, s, and at each new step K is re-anchored so that
- * the predicted axis at that instant is continuous: that is the periodic correction
- * -(du/dphi) phi' - (du/dr) r' - (du/ds) s' of the slowly varying parameters, summed step by step. */
+ * the predicted axis at that instant is continuous (solved exactly): that is the correction
+ * -(1 + du/dK)^-1 [(du/dphi) phi' + (du/dr) r' + (du/ds) s'] of the slowly varying parameters,
+ * summed step by step, periodic at order m and with a secular part of order m^2 phi', m^2 r'. */
 
 typedef struct {
     double tau;           /* the communication point the parameters hold from */
@@ -196,7 +197,8 @@ void wgs84_radii(double latitude, double *n, double *m);
 Dop853Status moving_compensator_init(MovingCompensator *mc, int method, const DriftEstimate *p,
                                      const MovingVertical *v0, double tolerance);
 /* A new step from v->tau (>= the last prediction's tau, where K is brought by the averaged
- * equation): re-anchors K, then holds v. */
+ * equation): re-anchors K (the prediction at v->tau with v equals the one with the old
+ * parameters at their extrapolated phase), then holds v. */
 Dop853Status moving_compensator_set_vertical(MovingCompensator *mc, const MovingVertical *v);
 /* The axis at tau >= v.tau, within the current step. */
 Dop853Status moving_compensator_axis(MovingCompensator *mc, double tau, double k[3], double *sigma);

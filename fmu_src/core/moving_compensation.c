@@ -9,12 +9,17 @@
  *            = s A1 + r s^2 A2;
  *   first, improved: Omega = s (m11 sin phi - m12 (3 sin^2 phi - 1) K3), W = s (m21 sin phi -
  *            m22 (3 sin^2 phi - 1) K3), the first order of (3.1).
- * The predicted axis at the phase theta of the vertical:
+ * The predicted axis at the phase theta of the vertical (the periodic terms at the step's phi,
+ * r, s: the re-anchoring below carries their change, -(dU/dphi) phi' at first order):
  *   first:    K;
  *   improved: the printed (3.2)+(3.4) for r s m with tau -> theta (improved_periodic_axis);
  *   second:   R3(theta) (Kt + U~1 + U~2)(Kt) / |.|, Kt = R3(-theta) K, U~ for r s m.
- * Re-anchoring at a new step: K <- (K + k(K; old) - k(K; new)) / |.| at the step's phase, so
- * that the prediction at that instant does not jump when phi, r or s change.
+ * Re-anchoring at a new step: K solves k(K; new) = k(K_old; old), the new parameters at the
+ * measured phase, the old ones at the phase the last prediction had, so that the prediction
+ * does not jump when phi, r, s or the phase change (the vertical is learnt, the axis is not
+ * moved). Solved to convergence (a contraction of factor m / sin(rho)): a single step
+ * K + k(K; old) - k(K; new) leaves a jump (dU/dK)(dU/dphi) dphi per step that sums to a secular
+ * drift of order m^2 phi' (tools/derive_moving.py, claim 4).
  * Plain data (memcpy-able), no globals, no allocation.
  */
 #include <math.h>
@@ -99,6 +104,25 @@ static void predict(const MovingCompensator *mc, const MovingVertical *v, const 
     *sigma = axis_azimuth_near(k, reference);
 }
 
+/* K <- (K + target - k(K)) / |.| from the current K until k(K) = target for the parameters v
+ * (and ucoef) at the phase theta: a contraction of factor about m / sin(rho). */
+static void anchor(MovingCompensator *mc, const MovingVertical *v, const double *ucoef, const double target[3],
+                   double theta) {
+    double previous = HUGE_VAL;
+    for (int it = 0; it < MC_INVERSION_MAX_ITER; it++) {
+        double pred[3], next[3], sg;
+        predict(mc, v, ucoef, mc->K, mc->sigma_bar, theta, mc->sigma_bar, pred, &sg);
+        for (int i = 0; i < 3; i++) next[i] = mc->K[i] + (target[i] - pred[i]);
+        if (!unit_checked(next)) break;
+        double change = 0.0;
+        for (int i = 0; i < 3; i++) change = fmax(change, fabs(next[i] - mc->K[i]));
+        for (int i = 0; i < 3; i++) mc->K[i] = next[i];
+        mc->sigma_bar = axis_azimuth_near(mc->K, mc->sigma_bar);
+        if (change <= MC_INVERSION_TOL || (change <= 1e-14 && change >= previous)) break;
+        previous = change;
+    }
+}
+
 /* K from tau_K to tau with the averaged equation of the current step. */
 static Dop853Status advance(MovingCompensator *mc, double tau) {
     if (!(tau >= mc->tau_K) || !isfinite(tau)) return DOP853_BAD_ARGUMENT;
@@ -172,21 +196,10 @@ Dop853Status moving_compensator_init(MovingCompensator *mc, int method, const Dr
         ng_avg2_u_coefficients(c, mc->ucoef);
     }
     if (method == 1) return DOP853_OK;
-    /* K0 with k(K0) = k0: K <- (K + k0 - k(K)) / |.| from K = k0 */
-    double k0[3], previous = HUGE_VAL;
+    /* K0 with k(K0) = k0, from K = k0 */
+    double k0[3];
     for (int i = 0; i < 3; i++) k0[i] = mc->K[i];
-    for (int it = 0; it < MC_INVERSION_MAX_ITER; it++) {
-        double pred[3], next[3], sg;
-        predict(mc, &mc->v, mc->ucoef, mc->K, mc->sigma_bar, v0->phase, mc->sigma_bar, pred, &sg);
-        for (int i = 0; i < 3; i++) next[i] = mc->K[i] + (k0[i] - pred[i]);
-        if (!unit_checked(next)) break;
-        double change = 0.0;
-        for (int i = 0; i < 3; i++) change = fmax(change, fabs(next[i] - mc->K[i]));
-        for (int i = 0; i < 3; i++) mc->K[i] = next[i];
-        mc->sigma_bar = axis_azimuth_near(mc->K, mc->sigma_bar);
-        if (change <= MC_INVERSION_TOL || (change <= 1e-14 && change >= previous)) break;
-        previous = change;
-    }
+    anchor(mc, &mc->v, mc->ucoef, k0, v0->phase);
     return DOP853_OK;
 }
 
@@ -201,14 +214,11 @@ Dop853Status moving_compensator_set_vertical(MovingCompensator *mc, const Moving
         ng_avg2_u_coefficients(c, ucoef);
     }
     if (mc->method != 1) {
-        double before[3], after[3], s1, s2, K[3];
-        predict(mc, &mc->v, mc->ucoef, mc->K, mc->sigma_bar, v->phase, mc->sigma_bar, before, &s1);
-        predict(mc, v, ucoef, mc->K, mc->sigma_bar, v->phase, mc->sigma_bar, after, &s2);
-        for (int i = 0; i < 3; i++) K[i] = mc->K[i] + before[i] - after[i];
-        if (unit_checked(K)) {
-            for (int i = 0; i < 3; i++) mc->K[i] = K[i];
-            mc->sigma_bar = axis_azimuth_near(K, mc->sigma_bar);
-        }
+        /* the last prediction (at the phase it had), which the new parameters must reproduce */
+        const double theta_old = mc->v.phase + mc->v.phase_rate * (v->tau - mc->v.tau);
+        double before[3], s1;
+        predict(mc, &mc->v, mc->ucoef, mc->K, mc->sigma_bar, theta_old, mc->sigma_bar, before, &s1);
+        anchor(mc, v, ucoef, before, v->phase);
     }
     mc->v = *v;
     memcpy(mc->ucoef, ucoef, sizeof ucoef);
