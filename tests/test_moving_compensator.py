@@ -6,8 +6,9 @@ would (held over the step). Its predictions are judged against references writte
 independently of the C: scipy DOP853 on the moving-base model dk/dtau = s [A (n x k) +
 B (n - c k)], with f held over each step (what `numerical` integrates) or splined from
 minute samples (the truth for the averaged methods). `second` on the route is judged
-against its own error at a fixed base for the same (unequal, mixed-sign) coefficients.
-NGFMU_SLOW=1 runs the route for 10 days instead of 3.
+against its own error at a fixed base for the same (unequal, mixed-sign) coefficients,
+here, flying north at 230 m/s, and on examples/ship.toml's calm ten days as `ngfmu paper`
+runs it. NGFMU_SLOW=1 runs the route for 10 days instead of 3.
 """
 
 from __future__ import annotations
