@@ -61,15 +61,83 @@ FIRST_C = "fmu_src/core/first_approximation.c"
 HARMONIC_TERMS = "fmu_src/core/harmonic_terms.c"
 HARMONIC_SECOND = "fmu_src/core/harmonic_second.c"
 DOP853_TABLEAU = "fmu_src/core/dop853_tableau.h"
+DRIFT_FIELD_C = "fmu_src/core/drift_field.c"
+NGDRIFT_C = "fmu_src/models/NGDrift/ngdrift.c"
+PROPAGATOR = "fmu_src/core/drift_propagator.c"
+DOP853_STEP = "fmu_src/core/dop853_step.h"
+VEHICLE = "fmu_src/core/vehicle_route.c"
+JET = "fmu_src/core/taylor_jet.c"
+MOVING_COMP = "fmu_src/core/moving_compensation.c"
+NOISE = "fmu_src/core/noise.c"
+NGDRIFT_NOISE = "fmu_src/models/NGDrift/ngdrift_noise.c"
+HARMONIC_FIRST = "fmu_src/core/harmonic_first.c"
+
+# The selections of the mutations below: each the fewest tests that should kill it, so
+# that one mutation costs a build and a minute of tests (the C programs and the ctypes
+# shims compile only the files they need: no FMU build at all). make_references is left
+# out for these: it runs the fixed-base FMUs without noise, which none of them changes.
+SEGMENT_PROGRAMS = ("tests/test_drift_segments.py",)
+MOVING_NGDRIFT = (
+    "tests/test_moving_base.py::test_g_ref_and_force_exponent_scale_the_drift",
+    "tests/test_moving_base.py::test_held_table_through_fmpy_agrees_with_scipy",
+    "tests/test_moving_base.py::test_quadratic_segments_agree_with_scipy",
+)
+VEHICLE_TESTS = (
+    "tests/test_vehicle.py::test_at_rest_force_is_normal_gravity_along_the_fixed_base_vertical",
+    "tests/test_vehicle.py::test_eastward_leg_shows_the_exact_eotvos_change",
+    "tests/test_vehicle.py::test_force_agrees_with_second_derivative_of_independent_position",
+    "tests/test_vehicle.py::test_route_follows_its_legs_and_stops",
+    "tests/test_vehicle.py::test_output_derivatives_agree_with_finite_differences",
+)
+MOVING_COMPENSATOR = (
+    "tests/test_moving_compensator.py::test_second_on_the_ship_route_stays_within_twice_its_fixed_base_error",
+    "tests/test_moving_compensator.py::test_first_and_improved_on_the_route_as_at_the_fixed_base",
+    "tests/test_moving_compensator.py::test_a_vehicle_at_rest_gives_the_fixed_base",
+)
+NOISE_SHIM = (
+    "tests/test_readings.py::test_c_bits_equal_the_twin",
+    "tests/test_readings.py::test_c_normals_match_the_twin_and_are_standard_normal",
+    "tests/test_readings.py::test_c_readings_match_the_twin",
+    "tests/test_readings.py::test_pickoff_axes_are_orthonormal_and_tangent_also_on_the_poles",
+    "tests/test_readings.py::test_gauss_markov_has_the_stated_variance_and_correlation_time",
+)
+NOISE_FMU = (
+    "tests/test_readings.py::test_one_hundred_thousand_readings_have_the_stated_statistics",
+    "tests/test_readings.py::test_random_drift_is_the_twin_perturbation_integrated_piecewise",
+)
+HARMONIC_SHIM = (
+    "tests/test_harmonics.py::test_c_first_approximation_matches_the_numpy_twin",
+    "tests/test_harmonics.py::test_c_improved_first_approximation_matches_the_numpy_twin",
+    "tests/test_harmonics.py::test_c_second_with_harmonics_matches_the_numpy_twin",
+    "tests/test_harmonics.py::test_c_second_rates_with_six_harmonics_match_the_numpy_spectral_averaging",
+    "tests/test_harmonics.py::test_c_earth_terms_with_six_harmonics_match_the_numpy_spectral_averaging",
+)
+
+#: The FMUs each selected test needs: the session fixture builds only those (a third of
+#: the time of all of them). A test not listed here gets every FMU.
+FMUS_NEEDED: dict[str, tuple[str, ...]] = {
+    **dict.fromkeys((*MOVING_NGDRIFT, *NOISE_FMU,
+                     "tests/test_moving_base.py::test_derivatives_hold_for_one_step_only"),
+                    ("NGDrift",)),
+    **dict.fromkeys(VEHICLE_TESTS, ("NGVehicle",)),
+    **dict.fromkeys(MOVING_COMPENSATOR, ("NGCompensator", "NGDrift", "NGVehicle")),
+    **dict.fromkeys((*SEGMENT_PROGRAMS, *NOISE_SHIM, *HARMONIC_SHIM), ()),
+}
 
 
 @dataclass(frozen=True)
 class Mutation:
-    """Edits (file relative to the repository, exact old text, new text) applied together."""
+    """Edits (file relative to the repository, exact old text, new text) applied together.
+
+    ``tests``: the smallest pytest selection that should kill the mutation (empty: TESTS);
+    ``references``: whether tools/make_references.py (the fixed-base FMUs' references) is
+    run on it too."""
 
     name: str
     description: str
     edits: tuple[tuple[str, str, str], ...]
+    tests: tuple[str, ...] = ()
+    references: bool = True
 
 
 MUTATIONS: tuple[Mutation, ...] = (
@@ -181,6 +249,249 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the Jacobian's U_{j+1}' = 2 U_j + 2c U_j' - U_{j-1}' loses the factor 2 of U_j",
              (("fmu_src/core/drift_jacobian.c", "du_next = 2.0 * u + 2.0 * c * du - du_prev",
                "du_next = u + 2.0 * c * du - du_prev"),)),
+    # ---- the moving base: n = f/|f|, the scale (|f|/g_ref)^p, the quadratic f of a segment
+    Mutation("moving-force-half-f2",
+             "moving base: f + f' d + f'' d^2/2 loses the 1/2 of f''",
+             ((DRIFT_FIELD_C, "d * (p[1][i] + 0.5 * d * p[2][i])",
+               "d * (p[1][i] + d * p[2][i])"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-force-segment-origin",
+             "moving base: the polynomial of a segment in tau instead of tau - tau0",
+             ((DRIFT_FIELD_C, "const double d = tau - field->force.tau0;",
+               "const double d = tau;"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-direction-two-components",
+             "moving base: n = f/|f| divides two of the three components (off by one)",
+             ((DRIFT_FIELD_C, "for (int i = 0; i < 3; i++) n[i] /= r;",
+               "for (int i = 0; i < 2; i++) n[i] /= r;"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-scale-inverted",
+             "moving base: the scale (g_ref/|f|)^p instead of (|f|/g_ref)^p",
+             ((DRIFT_FIELD_C, "const double ratio = r / field->force.g_ref;",
+               "const double ratio = field->force.g_ref / r;"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-scale-dropped-p1",
+             "moving base: the fast path of p = 1 drops the scale (1 instead of |f|/g_ref)",
+             ((DRIFT_FIELD_C, "field->force.exponent == 1.0 ? ratio :",
+               "field->force.exponent == 1.0 ? 1.0 :"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-cross-product-swap",
+             "moving base: (up x k)_z = up_x k_y - up_y k_x with the operands swapped",
+             ((DRIFT_FIELD_C, "up[0] * k[1] - up[1] * k[0]};", "up[1] * k[0] - up[0] * k[1]};"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-second-derivative-rate",
+             "moving base (NGDrift): f'' per tau as f''/U instead of f''/U^2",
+             ((NGDRIFT_C, "state->force_rate[1][i] / (rate * rate);",
+               "state->force_rate[1][i] / rate;"),),
+             MOVING_NGDRIFT, False),
+    Mutation("moving-derivatives-kept",
+             "moving base (NGDrift): the input derivatives are kept after their step",
+             ((NGDRIFT_C, "state->force_rate[0][i] = state->force_rate[1][i] = 0.0;", ""),),
+             ("tests/test_moving_base.py::test_derivatives_hold_for_one_step_only",
+              *MOVING_NGDRIFT), False),
+    # ---- the field segments: the integrator stops at a segment's end, the field changes there
+    Mutation("segment-stop-not-clamped",
+             "DOP853 (C): a step that would cross t_stop is not shortened to end on it",
+             ((DOP853_STEP, "        if (clamped) {\n            t_new = s->t_stop;",
+               "        if (0) {\n            t_new = s->t_stop;"),),
+             (*SEGMENT_PROGRAMS, *MOVING_NGDRIFT), False),
+    Mutation("segment-stale-fsal",
+             "field segments: set_field keeps the old field's derivative for the next stage 0",
+             ((PROPAGATOR, "dop853_refresh_derivative(&p->ode, drift_rhs, &p->field);", ""),),
+             (*SEGMENT_PROGRAMS, *MOVING_NGDRIFT, *NOISE_FMU), False),
+    Mutation("segment-field-since-zero",
+             "field segments: samples behind the last field change are no longer refused",
+             ((PROPAGATOR, "p->field_since = p->ode.t;", "p->field_since = 0.0;"),),
+             SEGMENT_PROGRAMS, False),
+    Mutation("segment-stop-behind-refused",
+             "dop853_set_stop: a stop at the current time is ignored (> for >=)",
+             (("fmu_src/core/dop853.c", "if (s != NULL && t_stop >= s->t) {",
+               "if (s != NULL && t_stop > s->t) {"),),
+             (*SEGMENT_PROGRAMS, *MOVING_NGDRIFT, *NOISE_FMU), False),
+    # ---- NGVehicle: WGS-84, Somigliana, the loxodrome legs, sea motion, Taylor jets
+    Mutation("somigliana-k-decimal",
+             "Somigliana's k = 0.00193185265241 with its decimal point one place off",
+             ((VEHICLE, "#define GAMMA_K 0.00193185265241", "#define GAMMA_K 0.0193185265241"),),
+             VEHICLE_TESTS, False),
+    Mutation("gravity-height-m-sign",
+             "normal gravity's free-air term: 1 + f + m -> 1 + f - m",
+             ((VEHICLE, "jet_constant(1.0 + WGS84_F + GRAVITY_M)",
+               "jet_constant(1.0 + WGS84_F - GRAVITY_M)"),),
+             VEHICLE_TESTS, False),
+    Mutation("loxodrome-meridian-radius",
+             "the route ODE: latitude rate V cos(psi)/(N + h) instead of /(M + h)",
+             ((VEHICLE, "dydt[0] = speed * cos(heading) / (m + c->height);",
+               "dydt[0] = speed * cos(heading) / (n + c->height);"),),
+             VEHICLE_TESTS, False),
+    Mutation("turn-half-circle-to-port",
+             "a turn of exactly 180 degrees goes to port (d >= pi for d > pi)",
+             ((VEHICLE, "if (d > PI) d -= 2 * PI;", "if (d >= PI) d -= 2 * PI;"),),
+             VEHICLE_TESTS, False),
+    Mutation("route-jet-speed-rate",
+             "the route's jets hold the speed (its rate in a manoeuvre dropped)",
+             ((VEHICLE, "(t - s->t0), s->speed_rate);\n    const Jet h",
+               "(t - s->t0), 0.0);\n    const Jet h"),),
+             VEHICLE_TESTS, False),
+    Mutation("coriolis-x-sign",
+             "the specific force in the Earth frame: a_x - 2U v_y -> a_x + 2U v_y",
+             ((VEHICLE, "jet_sub(acc[0], jet_scale(v[1], 2 * u))",
+               "jet_add(acc[0], jet_scale(v[1], 2 * u))"),),
+             VEHICLE_TESTS, False),
+    Mutation("earth-rotation-longitude-sign",
+             "the Earth frame to xi: the angle U t + lambda0 instead of U t - lambda0",
+             ((VEHICLE, "jet_linear(u * t - p->longitude0, u)",
+               "jet_linear(u * t + p->longitude0, u)"),),
+             VEHICLE_TESTS, False),
+    Mutation("sea-heave-sign",
+             "sea motion: the heave added along up instead of down",
+             ((VEHICLE, "jet_sub(jet_add(pos.x[a], jet_add(jet_mul(north.x[a], d_north)",
+               "jet_add(jet_add(pos.x[a], jet_add(jet_mul(north.x[a], d_north)"),),
+             VEHICLE_TESTS, False),
+    Mutation("geodetic-newton-radius",
+             "the geodetic inversion's Newton step divides the north residual by N + h, not M + h",
+             ((VEHICLE, "geo[0].c[k] += dn / (m + h);", "geo[0].c[k] += dn / (n + h);"),),
+             VEHICLE_TESTS, False),
+    Mutation("jet-div-off-by-one",
+             "Taylor jets: the quotient's recurrence stops one term short (i < k)",
+             ((JET, "for (int i = 1; i <= k; i++) sum -= b.c[i] * q.c[k - i];",
+               "for (int i = 1; i < k; i++) sum -= b.c[i] * q.c[k - i];"),),
+             VEHICLE_TESTS, False),
+    Mutation("jet-cos-sign",
+             "Taylor jets: (cos u)' = -u' sin u with the sign lost",
+             ((JET, "dc -= i * u.c[i] * s.c[k - i];", "dc += i * u.c[i] * s.c[k - i];"),),
+             VEHICLE_TESTS, False),
+    Mutation("jet-factorial-off-by-one",
+             "Taylor jets: the n-th derivative is n! c_n with the factorial one factor short",
+             ((JET, "for (int k = 2; k <= order; k++) factorial *= k;",
+               "for (int k = 2; k < order; k++) factorial *= k;"),),
+             VEHICLE_TESTS, False),
+    # ---- the moving compensator (navigation vertical, averaged equation, re-anchoring)
+    Mutation("nav-eotvos-sign",
+             "moving compensator: f_up = gamma + 2U cos(phi) v_east (sign of the Eotvos term)",
+             ((MOVING_COMP, "gamma - u2 * cl * v_east", "gamma + u2 * cl * v_east"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("nav-tilt-east-swap",
+             "moving compensator: the east tilt from f_north (swapped operand)",
+             ((MOVING_COMP, "*tilt_east = atan2(f_east, f_up);",
+               "*tilt_east = atan2(f_north, f_up);"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("nav-somigliana-square",
+             "moving compensator: Somigliana's k sin(phi) instead of k sin^2(phi)",
+             ((MOVING_COMP, "0.00193185265241 * sl * sl)", "0.00193185265241 * sl)"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("moving-first-omega-sign",
+             "moving compensator (first, improved): Omega = s (m11 sin(phi) + m12 q K3)",
+             ((MOVING_COMP, "omega = s * (mc->m[0] * sl - mc->m[1] * q * mu);",
+               "omega = s * (mc->m[0] * sl + mc->m[1] * q * mu);"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("moving-latitude-held",
+             "moving compensator: the latitude held over a step (its rate dropped)",
+             ((MOVING_COMP, "mc->v.latitude + mc->v.latitude_rate * (tau - mc->v.tau)",
+               "mc->v.latitude"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("moving-phase-rate-dropped",
+             "moving compensator: the vertical's phase advances at U instead of U + lambda'",
+             ((MOVING_COMP, "mc->v.phase + mc->v.phase_rate * (tau - mc->v.tau)",
+               "mc->v.phase + (tau - mc->v.tau)"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("moving-scale-times-rate",
+             "moving compensator (second): the coefficients r s m with s times, not over, the "
+             "phase rate",
+             ((MOVING_COMP, "v->scale / v->phase_rate;\n    for",
+               "v->scale * v->phase_rate;\n    for"),),
+             MOVING_COMPENSATOR, False),
+    Mutation("moving-reanchor-sign",
+             "moving compensator: re-anchoring K + k(new) - k(old) instead of K + k(old) - k(new)",
+             ((MOVING_COMP, "K[i] = mc->K[i] + before[i] - after[i];",
+               "K[i] = mc->K[i] - before[i] + after[i];"),),
+             MOVING_COMPENSATOR, False),
+    # ---- the random drift and the pick-off noise
+    Mutation("splitmix-shift",
+             "splitmix64 (C): the second xorshift by 28 instead of 27",
+             ((NOISE, "z = (z ^ (z >> 27))", "z = (z ^ (z >> 28))"),),
+             NOISE_SHIM, False),
+    Mutation("counter-stream-swap",
+             "the counter-based generator: mix(mix(mix(seed) + counter) + stream) (swapped)",
+             ((NOISE, "mix(mix(mix(seed) + stream) + counter)",
+               "mix(mix(mix(seed) + counter) + stream)"),),
+             NOISE_SHIM, False),
+    Mutation("box-muller-u2-counter",
+             "Box-Muller: u2 from counter 2n, the one of u1",
+             ((NOISE, "noise_bits(seed, stream, 2 * n + 1)", "noise_bits(seed, stream, 2 * n)"),),
+             NOISE_SHIM, False),
+    Mutation("box-muller-sin",
+             "Box-Muller: z1 = r cos(phase), the cosine twice",
+             ((NOISE, "z[1] = r * sin(phase);", "z[1] = r * cos(phase);"),),
+             NOISE_SHIM, False),
+    Mutation("box-muller-u1-zero",
+             "Box-Muller: u1 = bits 2^-53 without the + 1 (u1 = 0 possible: log(0))",
+             ((NOISE, "(noise_bits(seed, stream, 2 * n) >> 11) + 1)",
+               "(noise_bits(seed, stream, 2 * n) >> 11))"),),
+             NOISE_SHIM, False),
+    Mutation("pickoff-axis-sign",
+             "the pick-off axes: e_rho's z component +|k_xy| instead of -|k_xy|",
+             ((NOISE, "a1[2] = -s;", "a1[2] = s;"),),
+             NOISE_SHIM, False),
+    Mutation("pickoff-second-axis",
+             "the reading: both noise angles along e_rho (a1 for a2)",
+             ((NOISE, "sigma_p * z[1] * a2[i]", "sigma_p * z[1] * a1[i]"),),
+             NOISE_SHIM, False),
+    Mutation("quantise-sigma-swap",
+             "quantisation: sigma = atan2(k_x, k_y) (operands swapped)",
+             ((NOISE, "quantise(atan2(k_meas[1], k_meas[0]), resolution)",
+               "quantise(atan2(k_meas[0], k_meas[1]), resolution)"),),
+             NOISE_SHIM, False),
+    Mutation("gauss-markov-drive-factor-2",
+             "Gauss-Markov: the drive sigma sqrt(1 - e^(-T/tau_c)) (the 2 of 2T dropped)",
+             ((NOISE, "sqrt(-expm1(-2.0 * period / correlation_time))",
+               "sqrt(-expm1(-period / correlation_time))"),),
+             NOISE_SHIM, False),
+    Mutation("gauss-markov-counter",
+             "Gauss-Markov: update n draws pair n, the one of the initial value for n = 0",
+             ((NOISE, "noise_normal_pair(seed, stream, n + 1, z);\n    return g->decay",
+               "noise_normal_pair(seed, stream, n, z);\n    return g->decay"),),
+             NOISE_SHIM, False),
+    Mutation("random-drift-m2-index",
+             "NGDrift's random drift: the m2j take the perturbations of the m1j",
+             ((NGDRIFT_NOISE, "n->delta[DRIFT_HARMONICS + j];", "n->delta[j];"),),
+             NOISE_FMU, False),
+    Mutation("reading-one-period-late",
+             "NGDrift's readings: reading n taken at (n + 1) T_p",
+             ((NGDRIFT_NOISE, "const double e = (double)index * s->noise.pickoff_period;",
+               "const double e = (double)(index + 1) * s->noise.pickoff_period;"),),
+             NOISE_FMU, False),
+    Mutation("random-drift-update-counter",
+             "NGDrift's random drift: update n draws the normal of update n + 1",
+             ((NGDRIFT_NOISE, "NOISE_STREAM_COEFFICIENT(i), n->update);",
+               "NOISE_STREAM_COEFFICIENT(i), n->update + 1);"),),
+             NOISE_FMU, False),
+    # ---- the harmonic construction (first and second approximation with harmonics)
+    Mutation("harmonic-m2-from-m1",
+             "harmonics (C): the higher m2j take the m1j (index slip)",
+             ((HARMONIC_FIRST, "m2[j + 2] = p->m2h[j];", "m2[j + 2] = p->m1h[j];"),),
+             HARMONIC_SHIM, False),
+    Mutation("harmonic-periodic-sine-sign",
+             "harmonics, improved (C): sin((k+1) theta) by the angle sum with a sign lost",
+             ((HARMONIC_FIRST, "sth1 = sth * ct + cth * st", "sth1 = sth * ct - cth * st"),),
+             HARMONIC_SHIM, False),
+    Mutation("harmonic-second-tau-harmonic",
+             "harmonics, second (C): the power of exp(i tau) of w^a wb^b is r + a - b",
+             ((HARMONIC_SECOND, "(i == 0 ? 1 : (i == 1 ? -1 : 0)) - a + b;",
+               "(i == 0 ? 1 : (i == 1 ? -1 : 0)) + a - b;"),),
+             HARMONIC_SHIM, False),
+    Mutation("harmonic-second-binomial-sign",
+             "harmonics, second (C): (1 - z^2)^j expanded with all signs +",
+             ((HARMONIC_SECOND, "binom *= -(double)(j - k) / (k + 1);",
+               "binom *= (double)(j - k) / (k + 1);"),),
+             HARMONIC_SHIM, False),
+    Mutation("harmonic-second-uz-conjugate",
+             "harmonics, second (C): U_z = 2 Re(P_a w^a) with Re(P w) = Pr wr + Pi wi",
+             ((HARMONIC_SECOND, "(sr * er - si * ei);", "(sr * er + si * ei);"),),
+             HARMONIC_SHIM, False),
+    Mutation("harmonic-second-w-division",
+             "harmonics, second (C): W = Q/(1 - mu^2) by r_(k-2) = r_k + q_k",
+             ((HARMONIC_SECOND, "r[k - 2] = r[k] - q_z[k];", "r[k - 2] = r[k] + q_z[k];"),),
+             HARMONIC_SHIM, False),
 )
 
 
@@ -217,19 +528,39 @@ class Outcome:
     name: str
     failed: dict[str, int]
     """test file -> number of failed tests"""
-    refused: bool
+    refused: bool | None
+    """None: make_references not run"""
     seconds: float
 
     @property
     def killed(self) -> bool:
-        return bool(self.failed) or self.refused
+        return bool(self.failed) or bool(self.refused)
 
 
-def _env(root: Path) -> dict[str, str]:
+def selection(mutation: Mutation) -> tuple[str, ...]:
+    """The pytest selection of ``mutation``."""
+    return mutation.tests or TESTS
+
+
+def models_of(tests: tuple[str, ...]) -> tuple[str, ...] | None:
+    """The FMUs the tests need, sorted; None: all of them."""
+    needed: set[str] = set()
+    for test in tests:
+        if test not in FMUS_NEEDED:
+            return None
+        needed.update(FMUS_NEEDED[test])
+    return tuple(sorted(needed))
+
+
+def _env(root: Path, models: tuple[str, ...] | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(root)
     env["NGFMU_TEST_CROSS"] = "0"  # the selection runs the Linux binaries only
     env.pop("PYTEST_ADDOPTS", None)
+    env.pop("NGFMU_TEST_MODELS", None)
+    if models is not None:
+        # none needed: a placeholder that no test asks the session fixture for
+        env["NGFMU_TEST_MODELS"] = ",".join(models) or "NGDrift"
     return env
 
 
@@ -237,8 +568,8 @@ def run_tests(root: Path, tests: tuple[str, ...]) -> tuple[dict[str, int], str]:
     """Failed tests per file of a pytest run of ``tests`` in ``root``, and its output."""
     command = [sys.executable, "-m", "pytest", "-q", "-rfE", "--tb=no", "-p",
                "no:cacheprovider", *tests]
-    run = subprocess.run(command, cwd=root, env=_env(root), capture_output=True, text=True,
-                         check=False)
+    run = subprocess.run(command, cwd=root, env=_env(root, models_of(tests)),
+                         capture_output=True, text=True, check=False)
     failed: dict[str, int] = {}
     for line in run.stdout.splitlines():
         match = re.match(r"(FAILED|ERROR) (tests/[^:\s]+)", line)
@@ -281,45 +612,60 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", help="mutations to run (default: all)")
     parser.add_argument("--list", action="store_true", help="list the mutations and exit")
-    parser.add_argument("--tests", nargs="+", default=list(TESTS),
-                        help="pytest selection (default: %(default)s)")
+    parser.add_argument("--tests", nargs="+",
+                        help="pytest selection for every mutation (default: each "
+                             "mutation's own, TESTS for those without one)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the unmutated run that must pass")
     args = parser.parse_args(argv)
     by_name = {m.name: m for m in MUTATIONS}
     if args.list:
         for m in MUTATIONS:
-            print(f"{m.name:28s} {m.description}")
+            print(f"{m.name:34s} {m.description}")
         return 0
     unknown = [n for n in args.names if n not in by_name]
     if unknown:
         print(f"error: unknown mutation(s) {unknown}; see --list", file=sys.stderr)
         return 2
     selected = [by_name[n] for n in args.names] if args.names else list(MUTATIONS)
-    tests = tuple(args.tests)
+
+    def tests_of(mutation: Mutation) -> tuple[str, ...]:
+        return tuple(args.tests) if args.tests else selection(mutation)
 
     root = Path(tempfile.mkdtemp(prefix="ngfmu-mutate-")) / "repo"
     shutil.copytree(ROOT, root, ignore=IGNORED)
     try:
         check_copy(root)
+        for mutation in selected:  # before any work: every mutation must still apply
+            try:
+                restore(apply(mutation, root))
+            except MutationError as error:
+                print(f"error: {error}", file=sys.stderr)
+                return 2
         if not args.no_baseline:
-            failed, output = run_tests(root, tests)
-            if failed or make_references_refuses(root):
-                print(output[-3000:], file=sys.stderr)
-                print("error: the unmutated copy does not pass; nothing to compare",
-                      file=sys.stderr)
+            # the unmutated copy passes each selection (one run per set of FMUs built)
+            groups: dict[tuple[str, ...] | None, list[str]] = {}
+            for mutation in selected:
+                tests = tests_of(mutation)
+                group = groups.setdefault(models_of(tests), [])
+                group += [t for t in tests if t not in group]
+            for tests in groups.values():
+                failed, output = run_tests(root, tuple(tests))
+                if failed:
+                    print(output[-3000:], file=sys.stderr)
+                    print("error: the unmutated copy does not pass; nothing to compare",
+                          file=sys.stderr)
+                    return 2
+            if any(m.references for m in selected) and make_references_refuses(root):
+                print("error: make_references refuses the unmutated copy", file=sys.stderr)
                 return 2
         outcomes = []
         for mutation in selected:
             start = time.perf_counter()
+            originals = apply(mutation, root)
             try:
-                originals = apply(mutation, root)
-            except MutationError as error:
-                print(f"error: {error}", file=sys.stderr)
-                return 2
-            try:
-                failed, _ = run_tests(root, tests)
-                refused = make_references_refuses(root)
+                failed, _ = run_tests(root, tests_of(mutation))
+                refused = make_references_refuses(root) if mutation.references else None
             finally:
                 restore(originals)
             outcome = Outcome(mutation.name, failed, refused, time.perf_counter() - start)
@@ -335,13 +681,14 @@ def main(argv: list[str] | None = None) -> int:
 def _row(o: Outcome) -> str:
     failed = ", ".join(f"{Path(f).name.removeprefix('test_').removesuffix('.py')} {n}"
                        for f, n in sorted(o.failed.items())) or "-"
-    return (f"{o.name:28s} {'killed' if o.killed else 'SURVIVED':8s} "
-            f"{'refused' if o.refused else 'accepted':8s} {o.seconds:5.0f}s  {failed}")
+    references = {True: "refused", False: "accepted", None: "-"}[o.refused]
+    return (f"{o.name:34s} {'killed' if o.killed else 'SURVIVED':8s} "
+            f"{references:8s} {o.seconds:5.0f}s  {failed}")
 
 
 def format_table(outcomes: list[Outcome], by_name: dict[str, Mutation]) -> str:
     """The closing table: mutation, verdict, make_references, failed tests per file."""
-    lines = [f"{'mutation':28s} {'verdict':8s} {'make_ref':8s} {'time':>6s}  "
+    lines = [f"{'mutation':34s} {'verdict':8s} {'make_ref':8s} {'time':>6s}  "
              "failed tests (file: count)"]
     lines += [_row(o) for o in outcomes]
     survivors = [o.name for o in outcomes if not o.killed]
