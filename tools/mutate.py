@@ -94,6 +94,16 @@ MOVING_COMPENSATOR = (
     "tests/test_moving_compensator.py::test_first_and_improved_on_the_route_as_at_the_fixed_base",
     "tests/test_moving_compensator.py::test_a_vehicle_at_rest_gives_the_fixed_base",
 )
+NAVIGATION_VERTICAL = (
+    "tests/test_moving_compensation_c.py::"
+    "test_vertical_of_a_steady_loxodrome_is_the_independent_specific_force",
+    "tests/test_moving_compensation_c.py::test_wgs84_radii_are_the_textbook_formulas",
+)
+MOVING_AVERAGING = tuple(
+    f"tests/test_moving_compensation_c.py::{name}" for name in (
+        "test_moving_methods_with_the_vertical_at_rest_are_the_fixed_base",
+        "test_time_rescaling_of_the_vertical_is_a_rescaling_of_the_coefficients",
+        "test_second_on_a_varying_vertical_against_scipy"))
 NOISE_SHIM = (
     "tests/test_readings.py::test_c_bits_equal_the_twin",
     "tests/test_readings.py::test_c_normals_match_the_twin_and_are_standard_normal",
@@ -121,7 +131,8 @@ FMUS_NEEDED: dict[str, tuple[str, ...]] = {
                     ("NGDrift",)),
     **dict.fromkeys(VEHICLE_TESTS, ("NGVehicle",)),
     **dict.fromkeys(MOVING_COMPENSATOR, ("NGCompensator", "NGDrift", "NGVehicle")),
-    **dict.fromkeys((*SEGMENT_PROGRAMS, *NOISE_SHIM, *HARMONIC_SHIM), ()),
+    **dict.fromkeys((*SEGMENT_PROGRAMS, *NAVIGATION_VERTICAL, *NOISE_SHIM, *HARMONIC_SHIM),
+                    ()),
 }
 
 
@@ -369,42 +380,42 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("nav-eotvos-sign",
              "moving compensator: f_up = gamma + 2U cos(phi) v_east (sign of the Eotvos term)",
              ((MOVING_COMP, "gamma - u2 * cl * v_east", "gamma + u2 * cl * v_east"),),
-             MOVING_COMPENSATOR, False),
+             NAVIGATION_VERTICAL, False),
     Mutation("nav-tilt-east-swap",
              "moving compensator: the east tilt from f_north (swapped operand)",
              ((MOVING_COMP, "*tilt_east = atan2(f_east, f_up);",
                "*tilt_east = atan2(f_north, f_up);"),),
-             MOVING_COMPENSATOR, False),
+             NAVIGATION_VERTICAL, False),
     Mutation("nav-somigliana-square",
              "moving compensator: Somigliana's k sin(phi) instead of k sin^2(phi)",
              ((MOVING_COMP, "0.00193185265241 * sl * sl)", "0.00193185265241 * sl)"),),
-             MOVING_COMPENSATOR, False),
+             NAVIGATION_VERTICAL, False),
     Mutation("moving-first-omega-sign",
              "moving compensator (first, improved): Omega = s (m11 sin(phi) + m12 q K3)",
              ((MOVING_COMP, "omega = s * (mc->m[0] * sl - mc->m[1] * q * mu);",
                "omega = s * (mc->m[0] * sl + mc->m[1] * q * mu);"),),
-             MOVING_COMPENSATOR, False),
+             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
     Mutation("moving-latitude-held",
              "moving compensator: the latitude held over a step (its rate dropped)",
              ((MOVING_COMP, "mc->v.latitude + mc->v.latitude_rate * (tau - mc->v.tau)",
                "mc->v.latitude"),),
-             MOVING_COMPENSATOR, False),
+             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
     Mutation("moving-phase-rate-dropped",
              "moving compensator: the vertical's phase advances at U instead of U + lambda'",
              ((MOVING_COMP, "mc->v.phase + mc->v.phase_rate * (tau - mc->v.tau)",
                "mc->v.phase + (tau - mc->v.tau)"),),
-             MOVING_COMPENSATOR, False),
+             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
     Mutation("moving-scale-times-rate",
              "moving compensator (second): the coefficients r s m with s times, not over, the "
              "phase rate",
              ((MOVING_COMP, "v->scale / v->phase_rate;\n    for",
                "v->scale * v->phase_rate;\n    for"),),
-             MOVING_COMPENSATOR, False),
+             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
     Mutation("moving-reanchor-sign",
              "moving compensator: re-anchoring K + k(new) - k(old) instead of K + k(old) - k(new)",
              ((MOVING_COMP, "K[i] = mc->K[i] + before[i] - after[i];",
                "K[i] = mc->K[i] - before[i] + after[i];"),),
-             MOVING_COMPENSATOR, False),
+             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
     # ---- the random drift and the pick-off noise
     Mutation("splitmix-shift",
              "splitmix64 (C): the second xorshift by 28 instead of 27",
