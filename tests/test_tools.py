@@ -230,3 +230,21 @@ def test_reference_texts_are_those_of_the_generator():
         assert (harmonics / model / f"{model}_ref.opt").read_text() == make.opt_text()
         assert (harmonics / model / f"{model}_start.opt").read_text() == \
             make.start_text(make.HARMONIC_PARAMETERS), model
+
+
+def test_every_mutation_applies_once_and_names_tests_that_exist():
+    """tools/mutate.py's list against today's sources (a change of the C that moves a
+    mutated line shows here, not after the first minutes of a mutation run)."""
+    mutate = _load_tool("mutate")
+    root = TOOLS.parent
+    names = [m.name for m in mutate.MUTATIONS]
+    assert len(names) == len(set(names))
+    for mutation in mutate.MUTATIONS:
+        for path, old, new in mutation.edits:
+            assert old != new, mutation.name
+            assert (root / path).read_text().count(old) == 1, (mutation.name, path, old)
+        for test in mutate.selection(mutation):
+            file, _, function = test.partition("::")
+            text = (root / file).read_text()
+            assert not function or f"def {function}(" in text, (mutation.name, test)
+    assert set(mutate.FMUS_NEEDED) <= {t for m in mutate.MUTATIONS for t in mutate.selection(m)}
