@@ -245,6 +245,7 @@ def test_every_mutation_applies_once_and_names_tests_that_exist():
             assert (root / path).read_text().count(old) == 1, (mutation.name, path, old)
         for test in mutate.selection(mutation):
             file, _, function = test.partition("::")
+            function = function.partition("[")[0]
             text = (root / file).read_text()
             assert not function or f"def {function}(" in text, (mutation.name, test)
     assert set(mutate.FMUS_NEEDED) <= {t for m in mutate.MUTATIONS for t in mutate.selection(m)}

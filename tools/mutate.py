@@ -76,7 +76,7 @@ HARMONIC_FIRST = "fmu_src/core/harmonic_first.c"
 # that one mutation costs a build and a minute of tests (the C programs and the ctypes
 # shims compile only the files they need: no FMU build at all). make_references is left
 # out for these: it runs the fixed-base FMUs without noise, which none of them changes.
-SEGMENT_PROGRAMS = ("tests/test_drift_segments.py",)
+SEGMENT_PROGRAMS = ("tests/test_drift_segments.py::test_program[plain-test_drift_segments]",)
 MOVING_NGDRIFT = (
     "tests/test_moving_base.py::test_g_ref_and_force_exponent_scale_the_drift",
     "tests/test_moving_base.py::test_held_table_through_fmpy_agrees_with_scipy",
@@ -88,11 +88,6 @@ VEHICLE_TESTS = (
     "tests/test_vehicle.py::test_force_agrees_with_second_derivative_of_independent_position",
     "tests/test_vehicle.py::test_route_follows_its_legs_and_stops",
     "tests/test_vehicle.py::test_output_derivatives_agree_with_finite_differences",
-)
-MOVING_COMPENSATOR = (
-    "tests/test_moving_compensator.py::test_second_on_the_ship_route_stays_within_twice_its_fixed_base_error",
-    "tests/test_moving_compensator.py::test_first_and_improved_on_the_route_as_at_the_fixed_base",
-    "tests/test_moving_compensator.py::test_a_vehicle_at_rest_gives_the_fixed_base",
 )
 NAVIGATION_VERTICAL = (
     "tests/test_moving_compensation_c.py::"
@@ -130,8 +125,8 @@ FMUS_NEEDED: dict[str, tuple[str, ...]] = {
                      "tests/test_moving_base.py::test_derivatives_hold_for_one_step_only"),
                     ("NGDrift",)),
     **dict.fromkeys(VEHICLE_TESTS, ("NGVehicle",)),
-    **dict.fromkeys(MOVING_COMPENSATOR, ("NGCompensator", "NGDrift", "NGVehicle")),
-    **dict.fromkeys((*SEGMENT_PROGRAMS, *NAVIGATION_VERTICAL, *NOISE_SHIM, *HARMONIC_SHIM),
+    **dict.fromkeys((*SEGMENT_PROGRAMS, *NAVIGATION_VERTICAL, *MOVING_AVERAGING, *NOISE_SHIM,
+                     *HARMONIC_SHIM),
                     ()),
 }
 
@@ -394,28 +389,28 @@ MUTATIONS: tuple[Mutation, ...] = (
              "moving compensator (first, improved): Omega = s (m11 sin(phi) + m12 q K3)",
              ((MOVING_COMP, "omega = s * (mc->m[0] * sl - mc->m[1] * q * mu);",
                "omega = s * (mc->m[0] * sl + mc->m[1] * q * mu);"),),
-             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
+             MOVING_AVERAGING, False),
     Mutation("moving-latitude-held",
              "moving compensator: the latitude held over a step (its rate dropped)",
              ((MOVING_COMP, "mc->v.latitude + mc->v.latitude_rate * (tau - mc->v.tau)",
                "mc->v.latitude"),),
-             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
+             MOVING_AVERAGING, False),
     Mutation("moving-phase-rate-dropped",
              "moving compensator: the vertical's phase advances at U instead of U + lambda'",
              ((MOVING_COMP, "mc->v.phase + mc->v.phase_rate * (tau - mc->v.tau)",
                "mc->v.phase + (tau - mc->v.tau)"),),
-             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
+             MOVING_AVERAGING, False),
     Mutation("moving-scale-times-rate",
              "moving compensator (second): the coefficients r s m with s times, not over, the "
              "phase rate",
              ((MOVING_COMP, "v->scale / v->phase_rate;\n    for",
                "v->scale * v->phase_rate;\n    for"),),
-             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
+             MOVING_AVERAGING, False),
     Mutation("moving-reanchor-sign",
              "moving compensator: re-anchoring K + k(new) - k(old) instead of K + k(old) - k(new)",
              ((MOVING_COMP, "K[i] = mc->K[i] + before[i] - after[i];",
                "K[i] = mc->K[i] - before[i] + after[i];"),),
-             (*MOVING_AVERAGING, *MOVING_COMPENSATOR), False),
+             MOVING_AVERAGING, False),
     # ---- the random drift and the pick-off noise
     Mutation("splitmix-shift",
              "splitmix64 (C): the second xorshift by 28 instead of 27",
