@@ -18,8 +18,14 @@ calling a numerical change done:
     .venv/bin/python tools/mutate.py --list          # names and descriptions
     .venv/bin/python tools/mutate.py swap-w-pair     # some of them
 
-Exit status 0 when every mutation was killed, 1 when some survived, 2 on a usage error or
-when a mutation no longer applies (its old text is not found exactly once).
+Exit status 0 when every mutation was killed (or survived with the argument it carries, why
+no test can or need notice it), 1 when some other survived, 2 on a usage error or when a
+mutation no longer applies (its old text is not found exactly once).
+
+Each mutation names the smallest selection of tests that should kill it (TESTS for those
+without one) and the session fixture builds only the FMUs it needs; a full run of the list
+takes about two hours on a quiet machine, so it is run on demand, never in CI
+(tests/test_tools.py checks only that every mutation still applies to the sources).
 """
 
 from __future__ import annotations
@@ -144,6 +150,9 @@ class Mutation:
     edits: tuple[tuple[str, str, str], ...]
     tests: tuple[str, ...] = ()
     references: bool = True
+    survives: str = ""
+    """Why the tests let it through (equivalent, or below every accuracy the product
+    promises); empty for a mutation that must be killed."""
 
 
 MUTATIONS: tuple[Mutation, ...] = (
@@ -681,7 +690,7 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(root.parent, ignore_errors=True)
     print()
     print(format_table(outcomes, by_name))
-    return 0 if all(o.killed for o in outcomes) else 1
+    return 0 if all(o.killed or by_name[o.name].survives for o in outcomes) else 1
 
 
 def _row(o: Outcome) -> str:
@@ -701,7 +710,13 @@ def format_table(outcomes: list[Outcome], by_name: dict[str, Mutation]) -> str:
     lines.append(f"{len(outcomes) - len(survivors)} of {len(outcomes)} killed"
                  + (f"; survived: {', '.join(survivors)}" if survivors else ""))
     for name in survivors:
-        lines.append(f"  {name}: {by_name[name].description}")
+        argued = by_name[name].survives
+        lines.append(f"  {name}: {by_name[name].description}"
+                     + (f" (expected: {argued})" if argued else ""))
+    for o in outcomes:
+        if o.killed and by_name[o.name].survives:
+            lines.append(f"  {o.name} was expected to survive and was killed: revise its "
+                         "argument")
     return "\n".join(lines)
 
 
