@@ -334,9 +334,9 @@ MUTATIONS: tuple[Mutation, ...] = (
                "jet_constant(1.0 + WGS84_F - GRAVITY_M)"),),
              VEHICLE_TESTS, False),
     Mutation("loxodrome-meridian-radius",
-             "the route ODE: latitude rate V cos(psi)/(N + h) instead of /(M + h)",
-             ((VEHICLE, "dydt[0] = speed * cos(heading) / (m + c->height);",
-               "dydt[0] = speed * cos(heading) / (n + c->height);"),),
+             "the route ODE: the meridian radius a (1 - e^2)/w^(1/2) instead of /w^(3/2)",
+             ((VEHICLE, "(1.0 - WGS84_E2) / (w * sqrt(w));\n    dydt[0]",
+               "(1.0 - WGS84_E2) / sqrt(w);\n    dydt[0]"),),
              VEHICLE_TESTS, False),
     Mutation("turn-half-circle-to-port",
              "a turn of exactly 180 degrees goes to port (d >= pi for d > pi)",
@@ -362,9 +362,9 @@ MUTATIONS: tuple[Mutation, ...] = (
              ((VEHICLE, "jet_sub(jet_add(pos.x[a], jet_add(jet_mul(north.x[a], d_north)",
                "jet_add(jet_add(pos.x[a], jet_add(jet_mul(north.x[a], d_north)"),),
              VEHICLE_TESTS, False),
-    Mutation("geodetic-newton-radius",
-             "the geodetic inversion's Newton step divides the north residual by N + h, not M + h",
-             ((VEHICLE, "geo[0].c[k] += dn / (m + h);", "geo[0].c[k] += dn / (n + h);"),),
+    Mutation("geodetic-newton-height",
+             "the geodetic inversion's Newton step divides the north residual by M, not M + h",
+             ((VEHICLE, "geo[0].c[k] += dn / (m + h);", "geo[0].c[k] += dn / m;"),),
              VEHICLE_TESTS, False),
     Mutation("jet-div-off-by-one",
              "Taylor jets: the quotient's recurrence stops one term short (i < k)",
@@ -399,10 +399,10 @@ MUTATIONS: tuple[Mutation, ...] = (
              ((MOVING_COMP, "omega = s * (mc->m[0] * sl - mc->m[1] * q * mu);",
                "omega = s * (mc->m[0] * sl + mc->m[1] * q * mu);"),),
              MOVING_AVERAGING, False),
-    Mutation("moving-latitude-held",
-             "moving compensator: the latitude held over a step (its rate dropped)",
+    Mutation("moving-latitude-rate-sign",
+             "moving compensator: the latitude over a step phi - phi' (tau - tau_i)",
              ((MOVING_COMP, "mc->v.latitude + mc->v.latitude_rate * (tau - mc->v.tau)",
-               "mc->v.latitude"),),
+               "mc->v.latitude - mc->v.latitude_rate * (tau - mc->v.tau)"),),
              MOVING_AVERAGING, False),
     Mutation("moving-phase-rate-dropped",
              "moving compensator: the vertical's phase advances at U instead of U + lambda'",
@@ -614,6 +614,28 @@ def make_references_refuses(root: Path) -> bool:
         shutil.rmtree(out, ignore_errors=True)
 
 
+def build_error(root: Path, mutation: Mutation) -> str:
+    """The compiler's complaint about the mutated core sources (the FMU's warning flags,
+    -Werror), or "" when they compile: a mutation that does not build tests nothing (an
+    unused variable left behind is enough)."""
+    sys.path.insert(0, str(ROOT))
+    from ngfmu.fmu.compiler import WARNINGS, compiler
+
+    core = root / "fmu_src" / "core"
+    files = {path for path, _, _ in mutation.edits}
+    if not all(f.startswith("fmu_src/core/") for f in files):
+        return ""  # the model sources need the build's generated headers: the tests build them
+    sources = sorted(core.glob("*.c")) if any(f.endswith(".h") for f in files) else [
+        root / f for f in sorted(files)]
+    for source in sources:
+        run = subprocess.run([compiler(), "-std=c99", "-O2", *WARNINGS, "-I", str(core), "-c",
+                              str(source), "-o", os.devnull], capture_output=True, text=True,
+                             check=False)
+        if run.returncode != 0:
+            return run.stderr.strip().splitlines()[0] if run.stderr.strip() else "error"
+    return ""
+
+
 def check_copy(root: Path) -> None:
     """Refuse to run unless ``ngfmu`` imports from the copy (PYTHONPATH before site)."""
     probe = subprocess.run([sys.executable, "-c",
@@ -651,11 +673,18 @@ def main(argv: list[str] | None = None) -> int:
     shutil.copytree(ROOT, root, ignore=IGNORED)
     try:
         check_copy(root)
-        for mutation in selected:  # before any work: every mutation must still apply
+        for mutation in selected:  # before any work: every mutation applies and builds
             try:
-                restore(apply(mutation, root))
+                originals = apply(mutation, root)
             except MutationError as error:
                 print(f"error: {error}", file=sys.stderr)
+                return 2
+            try:
+                complaint = build_error(root, mutation)
+            finally:
+                restore(originals)
+            if complaint:
+                print(f"error: {mutation.name} does not build: {complaint}", file=sys.stderr)
                 return 2
         if not args.no_baseline:
             # the unmutated copy passes each selection (one run per set of FMUs built)
