@@ -112,6 +112,8 @@ NOISE_SHIM = (
     "tests/test_readings.py::test_pickoff_axes_are_orthonormal_and_tangent_also_on_the_poles",
     "tests/test_readings.py::test_gauss_markov_has_the_stated_variance_and_correlation_time",
 )
+MOVING_WITH_DRIFT = ("tests/test_moving_base.py::"
+                     "test_moving_base_with_random_drift_is_the_fixed_base_with_it")
 NOISE_FMU = (
     "tests/test_readings.py::test_one_hundred_thousand_readings_have_the_stated_statistics",
     "tests/test_readings.py::test_random_drift_is_the_twin_perturbation_integrated_piecewise",
@@ -128,7 +130,8 @@ HARMONIC_SHIM = (
 #: the time of all of them). A test not listed here gets every FMU.
 FMUS_NEEDED: dict[str, tuple[str, ...]] = {
     **dict.fromkeys((*MOVING_NGDRIFT, *NOISE_FMU,
-                     "tests/test_moving_base.py::test_derivatives_hold_for_one_step_only"),
+                     "tests/test_moving_base.py::test_derivatives_hold_for_one_step_only",
+                     MOVING_WITH_DRIFT),
                     ("NGDrift",)),
     **dict.fromkeys(VEHICLE_TESTS, ("NGVehicle",)),
     **dict.fromkeys((*SEGMENT_PROGRAMS, *NAVIGATION_VERTICAL, *MOVING_AVERAGING, *NOISE_SHIM,
@@ -322,7 +325,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "dop853_set_stop: a stop at the current time is ignored (> for >=)",
              (("fmu_src/core/dop853.c", "if (s != NULL && t_stop >= s->t) {",
                "if (s != NULL && t_stop > s->t) {"),),
-             (*SEGMENT_PROGRAMS, *MOVING_NGDRIFT, *NOISE_FMU), False),
+             (*SEGMENT_PROGRAMS, *MOVING_NGDRIFT, *NOISE_FMU, MOVING_WITH_DRIFT), False),
     # ---- NGVehicle: WGS-84, Somigliana, the loxodrome legs, sea motion, Taylor jets
     Mutation("somigliana-k-decimal",
              "Somigliana's k = 0.00193185265241 with its decimal point one place off",
