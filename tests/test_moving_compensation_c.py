@@ -25,13 +25,16 @@ ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
 F64 = ctypes.POINTER(ctypes.c_double)
 WGS84_A, WGS84_E2 = 6378137.0, 0.0066943799901413165
+SOURCES = ("moving_compensation.c", "first_approximation.c", "harmonic_first.c",
+           "harmonic_terms.c", "second_approximation.c", "second_order_terms.c",
+           "harmonic_second.c", "dop853.c", "drift_field.c")
+"""The moving compensator and the fixed-base one it is compared with."""
 
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
-    sources = sorted(p.name for p in CORE.glob("*.c"))
-    path = compile_executable(CORE, sources, tmp_path_factory.mktemp("nav") / "libnav.so",
-                              ["-O2", "-fPIC", "-shared"])
+    path = compile_executable(CORE, SOURCES, tmp_path_factory.mktemp("nav") / "libnav.so",
+                              ["-O1", "-fPIC", "-shared"])
     library = ctypes.CDLL(str(path))
     library.navigation_specific_force.argtypes = [ctypes.c_double] * 4 + [F64] * 3
     library.navigation_specific_force.restype = None
