@@ -372,3 +372,15 @@ def test_c_harness(tmp_path: Path, flags: tuple[str, ...]):
     assert result.returncode == 0, result.stdout + result.stderr
     assert last.endswith(" passed, 0 failed"), result.stdout + result.stderr
     assert int(last.split()[0]) > 20, last
+
+
+def test_a_half_turn_to_port_of_the_heading_goes_to_starboard(fmu):
+    """From 260 deg to 80 deg, the difference -180 deg: as the other way round, exactly
+    180 deg turn to starboard (+): halfway through the manoeuvre the heading is 350 deg."""
+    vehicle = Vehicle(latitude0=math.radians(30.0),
+                      legs=(Leg(math.radians(260.0), 10 * KNOT, 600.0),
+                            Leg(math.radians(80.0), 10 * KNOT, 600.0)),
+                      manoeuvre_time=120.0)
+    values, _ = sample(fmu, vehicle, [660.0, 720.0 + 100.0], ("heading",))
+    assert values["heading"][0] == pytest.approx(math.radians(350.0), abs=1e-12)
+    assert values["heading"][1] == pytest.approx(math.radians(80.0), abs=1e-12)
