@@ -23,8 +23,10 @@ no test can or need notice it), 1 when some other survived, 2 on a usage error o
 mutation no longer applies (its old text is not found exactly once).
 
 Each mutation names the smallest selection of tests that should kill it (TESTS for those
-without one) and the session fixture builds only the FMUs it needs; a full run of the list
-takes about two hours on a quiet machine, so it is run on demand, never in CI
+without one) and the session fixture builds only the FMUs it needs. The 52 mutations with a
+selection of their own took 57 minutes at a load average of 8-14 on 2 cores (12-210 s
+each); the 27 judged by TESTS and make_references take several minutes each (their
+baseline alone took 12 minutes there). So it runs on demand, never in CI
 (tests/test_tools.py checks only that every mutation still applies to the sources).
 """
 
