@@ -139,7 +139,7 @@ def _vehicle_derivatives(fmu_dir: Path, days: float) -> np.ndarray:
     return np.array(rows)
 
 
-def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float,
+def _compensate(fmu: Path, method: str, track: np.ndarray | None, days: float, *,
                 derivatives: np.ndarray | None = None, rates: np.ndarray | None = None,
                 step: float = STEP, **parameters: float) -> np.ndarray:
     """k_hat every ``step`` s; on the moving base the inputs of each communication point from
@@ -217,7 +217,7 @@ def test_numerical_with_input_derivatives_on_the_route(fmu_dir):
     truth = _truth(fmu_dir, days)
     fmu = fmu_dir / "NGCompensator.fmu"
     quadratic = _arcsec(_compensate(fmu, "numerical", track, days,
-                                    _force_derivatives(fmu_dir, days)), truth)
+                                    derivatives=_force_derivatives(fmu_dir, days)), truth)
     held = _arcsec(_compensate(fmu, "numerical", track, days), truth)
     first_leg = slice(0, round(30 * HOUR / STEP) + 1)
     print(f"numerical, {days:g} days on the route at 600 s: max error {quadratic.max():.3g} "
@@ -316,9 +316,9 @@ def test_second_flying_north_as_at_the_fixed_base(fmu_dir):
     fmu = fmu_dir / "NGCompensator.fmu"
     track = _track(fmu_dir, days, step, AIRCRAFT_NORTH)
     assert math.degrees(track["latitude"][-1]) > 60.0
-    moving = _compensate(fmu, "second", track, days, step, g_ref=g_ref,
+    moving = _compensate(fmu, "second", track, days, step=step, g_ref=g_ref,
                          latitude=AIRCRAFT_NORTH.latitude0)
-    fixed = _compensate(fmu, "second", None, days, step, latitude=AIRCRAFT_NORTH.latitude0)
+    fixed = _compensate(fmu, "second", None, days, step=step, latitude=AIRCRAFT_NORTH.latitude0)
     error = _arcsec(moving, _truth(fmu_dir, days, step, AIRCRAFT_NORTH, g_ref)).max()
     own = _arcsec(fixed, _fixed_truth(fmu_dir, days, step, AIRCRAFT_NORTH.latitude0)).max()
     print(f"second flying north, 6 h: {error:.2f} arcsec, {own:.2f} at the fixed base")
