@@ -304,12 +304,20 @@ def test_the_step_measurement_shows_the_orders(fmu_dir):
     """ngfmu step's measurement on 1800 s of the ship's sea: the error of NGDrift falls at
     about the first order of the step with f held, the third with second derivatives."""
     with_derivatives, held, own = moving.needed_step(
-        SHIP, fmu_dir, days=1800.0 / DAY, reference_step_s=0.25, steps_s=(2.0, 4.0, 10.0))
+        SHIP, fmu_dir, days=1800.0 / DAY, reference_step_s=0.25, steps_s=(0.5, 2.0, 4.0, 10.0),
+        held_steps_s=(2.0, 4.0, 10.0))
     assert with_derivatives.order > 2.5
     assert 0.7 < held.order < 1.5
-    assert own < min(with_derivatives.errors_arcsec) / 4
+    # the reference's check run at twice its step is the 0.5 s measurement, not run again
+    assert with_derivatives.errors_arcsec[0] == own
+    assert own < min(with_derivatives.errors_arcsec[1:]) / 4
+    assert held.steps_s == (2.0, 4.0, 10.0)
     assert list(held.errors_arcsec) == sorted(held.errors_arcsec)
     assert with_derivatives.estimated_s > held.estimated_s
+    table = moving.step_table([with_derivatives, held])
+    assert table[2].startswith("| 0.5 | ")
+    assert table[2].endswith(" | \u2013 | \u2013 |")  # not measured with f held
+    assert len(table) == 2 + 4
 
 
 def test_step_command_refuses_a_fixed_base(fmu_dir, tmp_path, capsys):

@@ -154,18 +154,21 @@ def drift_axis(scenario: Scenario, fmu_dir: str | Path, step_s: float,
 def step_errors(scenario: Scenario, fmu_dir: str | Path, input_derivatives: int,
                 reference: np.ndarray, steps_s: Sequence[float] = STEP_LADDER_S,
                 target_arcsec: float = TARGET_ARCSEC, run_s: float | None = None,
-                reference_arcsec: float = 0.0, progress: bool = False) -> StepMeasurement:
+                reference_arcsec: float = 0.0, progress: bool = False,
+                known: dict[float, np.ndarray] | None = None) -> StepMeasurement:
     """The max error (arc-seconds) of NGDrift's axis against ``reference`` (its axis every
     :data:`GRID_S`, e.g. from :func:`drift_axis` at a much smaller step with second
     derivatives) for each step of ``steps_s``, over ``scenario``'s run; ``run_s`` is the
     length of the run the step is for (default: the same), ``reference_arcsec`` the
-    reference's own error."""
+    reference's own error; ``known`` the axes (as :func:`drift_axis` gives them) already
+    computed for some of the steps."""
     errors, half = [], []
     middle = (len(reference) - 1) // 2
     for step in steps_s:
-        angle = great_circle_angle(drift_axis(scenario, fmu_dir, step, input_derivatives,
-                                              progress=progress),
-                                   reference) * RAD_TO_ARCSEC
+        axis = (known or {}).get(step)
+        if axis is None:
+            axis = drift_axis(scenario, fmu_dir, step, input_derivatives, progress=progress)
+        angle = great_circle_angle(axis, reference) * RAD_TO_ARCSEC
         errors.append(float(np.max(angle)))
         half.append(float(np.max(angle[: middle + 1])))
     return StepMeasurement(input_derivatives, tuple(steps_s), tuple(errors), tuple(half),
@@ -175,14 +178,16 @@ def step_errors(scenario: Scenario, fmu_dir: str | Path, input_derivatives: int,
 
 def needed_step(scenario: Scenario, fmu_dir: str | Path, days: float | None = None,
                 reference_step_s: float = 0.1, steps_s: Sequence[float] = STEP_LADDER_S,
-                target_arcsec: float = TARGET_ARCSEC, progress: bool = False
+                target_arcsec: float = TARGET_ARCSEC, progress: bool = False,
+                held_steps_s: Sequence[float] | None = None
                 ) -> tuple[StepMeasurement, StepMeasurement, float]:
     """Measure the communication step ``scenario`` needs for ``target_arcsec`` over its
     run, with second-order input derivatives and without any, over ``days`` (default: the
     whole run; a shorter horizon is extrapolated to the run, see
     :attr:`StepMeasurement.run_errors_arcsec`). Returns both measurements and the
     reference's own error (arc-seconds: its difference from a run at twice its step, an
-    upper bound for a method of order 3)."""
+    upper bound for a method of order 3). ``held_steps_s``: the steps tried with f held
+    (default: ``steps_s``)."""
     run_s = scenario.stop_time
     if days is not None:
         scenario = replace(scenario, days=days)
@@ -194,23 +199,28 @@ def needed_step(scenario: Scenario, fmu_dir: str | Path, days: float | None = No
     coarser = drift_axis(scenario, fmu_dir, 2 * reference_step_s, 2, progress=progress)
     own = float(np.max(great_circle_angle(reference, coarser))) * RAD_TO_ARCSEC
     with_derivatives = step_errors(scenario, fmu_dir, 2, reference, steps_s, target_arcsec,
-                                   run_s, own, progress)
-    held = step_errors(scenario, fmu_dir, 0, reference, steps_s, target_arcsec, run_s, own,
-                       progress)
+                                   run_s, own, progress, {2 * reference_step_s: coarser})
+    held = step_errors(scenario, fmu_dir, 0, reference,
+                       steps_s if held_steps_s is None else held_steps_s, target_arcsec,
+                       run_s, own, progress)
     return with_derivatives, held, own
 
 
 def step_table(measurements: Sequence[StepMeasurement]) -> list[str]:
     """A markdown table of the errors per step of ``measurements``: over the horizon and,
     extrapolated, over the run."""
-    first = measurements[0]
     lines = ["| step (s) | " + " | ".join(
         f"{_derivatives_label(m.input_derivatives)}: {_span(m.horizon_s)} | {_span(m.run_s)}"
         for m in measurements) + " |", "|---|" + "---|---|" * len(measurements)]
-    for i, step in enumerate(first.steps_s):
-        lines.append(f"| {step:g} | " + " | ".join(
-            f"{m.errors_arcsec[i]:.3g}″ | {m.run_errors_arcsec[i]:.3g}″"
-            for m in measurements) + " |")
+    for step in sorted({h for m in measurements for h in m.steps_s}):
+        cells = []
+        for m in measurements:
+            if step in m.steps_s:
+                i = m.steps_s.index(step)
+                cells.append(f"{m.errors_arcsec[i]:.3g}″ | {m.run_errors_arcsec[i]:.3g}″")
+            else:
+                cells.append("– | –")
+        lines.append(f"| {step:g} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -419,6 +429,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=float, nargs="+", default=list(STEP_LADDER_S),
                         help="the steps to try, s (each must divide 600 s; default: "
                         "%(default)s)")
+    parser.add_argument("--held-steps", type=float, nargs="+", default=None,
+                        help="the steps to try with f held (default: --steps)")
     parser.add_argument("--target-arcsec", type=float, default=TARGET_ARCSEC,
                         help="accuracy to keep (default: %(default)s)")
 
@@ -430,11 +442,12 @@ def run(args: argparse.Namespace) -> int:
     if not scenario.moving:
         raise UserError(f"{args.scenario}: no [vehicle]; the communication step matters on a "
                         "moving base")
-    for step in args.steps:
+    for step in [*args.steps, *(args.held_steps or ())]:
         if not (step > 0 and abs(GRID_S / step - round(GRID_S / step)) < 1e-9):
             raise UserError(f"--steps {step:g}: each step must divide {GRID_S:g} s")
     measured = needed_step(scenario, args.dist, args.days, args.reference_step, args.steps,
-                           args.target_arcsec, progress=sys.stderr.isatty())
+                           args.target_arcsec, progress=sys.stderr.isatty(),
+                           held_steps_s=args.held_steps)
     with_derivatives, held, own = measured
     print(f"{scenario.name}: NGDrift's axis over {_span(with_derivatives.horizon_s)} against "
           f"a run at {args.reference_step:g} s with input derivatives (its own error <= "
