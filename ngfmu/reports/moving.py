@@ -209,17 +209,22 @@ def needed_step(scenario: Scenario, fmu_dir: str | Path, days: float | None = No
 def step_table(measurements: Sequence[StepMeasurement]) -> list[str]:
     """A markdown table of the errors per step of ``measurements``: over the horizon and,
     extrapolated, over the run."""
+    # The extrapolated column only when the horizon is shorter than the run.
+    both = any(m.horizon_s != m.run_s for m in measurements)
     lines = ["| step (s) | " + " | ".join(
-        f"{_derivatives_label(m.input_derivatives)}: {_span(m.horizon_s)} | {_span(m.run_s)}"
-        for m in measurements) + " |", "|---|" + "---|---|" * len(measurements)]
+        f"{_derivatives_label(m.input_derivatives)}: {_span(m.horizon_s)}"
+        + (f" | {_span(m.run_s)}" if both else "")
+        for m in measurements) + " |",
+        "|---|" + ("---|---|" if both else "---|") * len(measurements)]
     for step in sorted({h for m in measurements for h in m.steps_s}):
         cells = []
         for m in measurements:
             if step in m.steps_s:
                 i = m.steps_s.index(step)
-                cells.append(f"{m.errors_arcsec[i]:.3g}″ | {m.run_errors_arcsec[i]:.3g}″")
+                cells.append(f"{m.errors_arcsec[i]:.3g}″"
+                             + (f" | {m.run_errors_arcsec[i]:.3g}″" if both else ""))
             else:
-                cells.append("– | –")
+                cells.append("– | –" if both else "–")
         lines.append(f"| {step:g} | " + " | ".join(cells) + " |")
     return lines
 
