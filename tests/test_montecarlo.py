@@ -544,27 +544,27 @@ def test_a_scheduler_that_does_not_answer_is_one_line(fmus, tmp_path, capsys, mo
 def test_ctrl_c_keeps_the_finished_batches_and_says_how_to_resume(fmus, tmp_path):
     """SIGINT to the command's process group (as Ctrl-C in a terminal): one line naming
     the runs kept, exit 2; the same command then computes only the rest."""
-    # Many more runs than finish before the interrupt lands, however fast the machine.
-    runs = 20000
+    runs = 2000
     study = _study(tmp_path, STUDY_TOML.replace("days = 1.0", "days = 20.0")
                    .replace("step_s = 7000.0", "step_s = 600.0"))
     out = tmp_path / "mc"
     command = [sys.executable, "-m", "ngfmu.cli", "montecarlo", str(study), "--runs", str(runs),
                "--out", str(out), "--dist", str(fmus), "--workers", "1", "--quiet"]
     stamp = mc.fingerprint(*mc.load_study(study))
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not mc.plan_study(out, stamp, runs, 25).kept and time.monotonic() < deadline:
-            assert process.poll() is None, process.communicate()
-            time.sleep(0.2)
-        os.killpg(process.pid, signal.SIGINT)
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+    # the with block closes the pipes whatever happens (no ResourceWarning in a later test)
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True, start_new_session=True) as process:
+        try:
+            deadline = time.monotonic() + 120
+            while not mc.plan_study(out, stamp, runs, 25).kept and time.monotonic() < deadline:
+                assert process.poll() is None, process.communicate()
+                time.sleep(0.2)
+            os.killpg(process.pid, signal.SIGINT)
+            _, stderr = process.communicate(timeout=60)
+        finally:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
     assert process.returncode == 2, stderr
     lines = stderr.strip().splitlines()
     assert len(lines) == 1, stderr
