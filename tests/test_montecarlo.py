@@ -545,7 +545,9 @@ def test_ctrl_c_keeps_the_finished_batches_and_says_how_to_resume(fmus, tmp_path
     """SIGINT to the command's process group (as Ctrl-C in a terminal): one line naming
     the runs kept, exit 2; the same command then computes only the rest."""
     runs = 2000
-    study = _study(tmp_path, STUDY_TOML.replace("days = 1.0", "days = 20.0")
+    # Long runs (a batch of 25 takes about a second, the study a minute): the interrupt lands
+    # while most batches are still to come, however fast the machine or slow the polling.
+    study = _study(tmp_path, STUDY_TOML.replace("days = 1.0", "days = 400.0")
                    .replace("step_s = 7000.0", "step_s = 600.0"))
     out = tmp_path / "mc"
     command = [sys.executable, "-m", "ngfmu.cli", "montecarlo", str(study), "--runs", str(runs),
