@@ -541,6 +541,10 @@ def test_a_scheduler_that_does_not_answer_is_one_line(fmus, tmp_path, capsys, mo
     assert time.monotonic() - began < 20
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_keeps_the_finished_batches_and_says_how_to_resume(fmus, tmp_path):
     """SIGINT to the command's process group (as Ctrl-C in a terminal): one line naming
     the runs kept, exit 2; the same command then computes only the rest."""
@@ -554,8 +558,11 @@ def test_ctrl_c_keeps_the_finished_batches_and_says_how_to_resume(fmus, tmp_path
                "--out", str(out), "--dist", str(fmus), "--workers", "1", "--quiet"]
     stamp = mc.fingerprint(*mc.load_study(study))
     # the with block closes the pipes whatever happens (no ResourceWarning in a later test)
+    # SIGINT as a terminal gives it, also when this test runs in a background job (which
+    # starts with SIGINT ignored, and a child would inherit that)
     with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                          text=True, start_new_session=True) as process:
+                          text=True, start_new_session=True,
+                          preexec_fn=_default_sigint) as process:
         try:
             deadline = time.monotonic() + 120
             while not mc.plan_study(out, stamp, runs, 25).kept and time.monotonic() < deadline:
