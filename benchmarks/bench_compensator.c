@@ -14,7 +14,7 @@
  *   cc -std=c99 -O2 -I fmu_src/core benchmarks/bench_compensator.c \
  *      fmu_src/core/first_approximation.c fmu_src/core/second_approximation.c \
  *      fmu_src/core/second_order_terms.c fmu_src/core/dop853.c fmu_src/core/drift_field.c \
- *      fmu_src/core/drift_propagator.c -lm -o /tmp/bench_compensator
+ *      fmu_src/core/drift_propagator.c fmu_src/core/drift_taylor.c -lm -o /tmp/bench_compensator
  *   /tmp/bench_compensator [REPEATS [TOL [HARMONICS]]]
  * One line per method:
  *   method=<m> ns_per_output=<mean ns per call> init_us=<us per init> outputs=720 max_angle_to_4=<rad>

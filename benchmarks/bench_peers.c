@@ -110,7 +110,7 @@ static void run_propagator(const Problem *problem, double tol, Result *out) {
         drift_sample_geometry(&a);
         for (int j = 0; j < 3; j++) out->k[i][j] = a.k[j] + 0.0 * (a.rho + a.sigma + a.drift_angle);
     }
-    out->n_rhs = p.ode.n_rhs;
+    out->n_rhs = p.uses_taylor ? 0 : p.ode.n_rhs; /* the Taylor integrator calls no drift_rhs */
 }
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,

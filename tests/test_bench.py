@@ -85,14 +85,11 @@ def test_c_peers_meet_every_target_and_the_fmu_path_is_the_propagator():
                 assert row["error"] <= target
                 assert row["us"] > 0
         # the FMU calls the propagator: the same tolerance, the same error to the digit; the
-        # bare loop (drift_rhs through a pointer, cos and sin at every stage) takes the same
-        # steps and differs by rounding
+        # propagator's Taylor integrator calls no drift_rhs (the floor counts the others)
         for key in ("tol", "error"):
             assert here["fmu_k"][key] == here["propagator"][key]
-        assert here["dop853"]["tol"] == here["propagator"]["tol"]
-        # (at 1e-7 arcsec the two differ by 4e-10 arcsec, 2e-15 rad: rounding over 30 days)
-        assert abs(here["dop853"]["error"] - here["propagator"]["error"]) <= 1e-2 * target
-        assert here["propagator"]["rhs"] == here["dop853"]["rhs"] > 0
+        assert here["propagator"]["rhs"] == 0
+        assert here["dop853"]["rhs"] > 0
         floor = result["floors"][target]
         assert floor["rhs"] == min(row["rhs"] for row in here.values()
                                    if not row.get("missed") and row["rhs"] > 0)

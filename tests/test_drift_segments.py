@@ -2,8 +2,7 @@
 AddressSanitizer + UndefinedBehaviorSanitizer:
 
 - tests/c/test_drift_segments.c: field segments and the moving-base field;
-- tests/c/test_drift_nodes.c: the fixed-base path (the vertical at the nodes of a step
-  from one sincos and Taylor polynomials, the field inlined into the step template).
+- tests/c/test_drift_taylor.c: the fixed base's Taylor integrator.
 """
 
 from __future__ import annotations
@@ -14,10 +13,11 @@ from pathlib import Path
 import pytest
 
 from ngfmu.fmu.compiler import SANITIZERS, compile_executable, sanitizers_unavailable
+from ngfmu.fmu.variables import TOLERANCE
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "fmu_src" / "core"
-PROGRAMS = {"test_drift_segments": 8, "test_drift_nodes": 11}
+PROGRAMS = {"test_drift_segments": 8, "test_drift_taylor": 16}
 """Each program and the number of its checks."""
 
 
@@ -27,7 +27,7 @@ def test_program(tmp_path: Path, program: str, sanitized: bool) -> None:
     if sanitized and (why := sanitizers_unavailable(tmp_path)):
         pytest.skip(why)
     sources = [str(ROOT / "tests" / "c" / f"{program}.c"), "drift_propagator.c",
-               "drift_field.c", "dop853.c"]
+               "drift_taylor.c", "drift_field.c", "dop853.c"]
     exe = compile_executable(CORE, sources, tmp_path / program,
                              [*SANITIZERS, "-g"] if sanitized else [])
     res = subprocess.run([str(exe)], capture_output=True, text=True, check=False, timeout=120)
@@ -37,3 +37,15 @@ def test_program(tmp_path: Path, program: str, sanitized: bool) -> None:
     assert "runtime error" not in res.stderr, res.stderr
     assert "Sanitizer" not in res.stderr, res.stderr
     assert res.stdout.count("PASS") == PROGRAMS[program], res.stdout
+
+
+def test_default_tolerance_meets_1e5_arcsec_on_the_grid(tmp_path: Path) -> None:
+    """NGDrift's default tolerance keeps a grid of coefficients, latitudes and initial axes
+    (near both poles too) within 1e-5 arcsec of DOP853 at 1e-15 over 30 days."""
+    sources = [str(ROOT / "tests" / "c" / "test_drift_taylor.c"), "drift_propagator.c",
+               "drift_taylor.c", "drift_field.c", "dop853.c"]
+    exe = compile_executable(CORE, sources, tmp_path / "grid", [])
+    res = subprocess.run([str(exe), "grid", repr(TOLERANCE.start)], capture_output=True,
+                         text=True, check=False, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert res.stdout.startswith("PASS"), res.stdout

@@ -54,77 +54,6 @@ static void anchor_next(const AzimuthAnchor *from, const double k[3], AzimuthAnc
     to->xy[1] = xy[1];
 }
 
-/* Taylor coefficients (-1)^n / (2n+1)! and (-1)^n / (2n)!. With T terms of sin x / x and
- * T + 1 of cos x the first omitted terms are below 2^-56 (relative) for |x| <=
- * SIN_TERMS_REACH[T] (0.99 of (2^-56 (2T+1)!)^(1/2T)): sin x and cos x to rounding. */
-static const double SIN_TAYLOR[10] = {1.0, -0.16666666666666666, 0.008333333333333333, -0.0001984126984126984,
-                                      2.7557319223985893e-06, -2.505210838544172e-08, 1.6059043836821613e-10,
-                                      -7.647163731819816e-13, 2.8114572543455206e-15, -8.22063524662433e-18};
-static const double COS_TAYLOR[11] = {1.0, -0.5, 0.041666666666666664, -0.001388888888888889,
-                                      2.48015873015873e-05, -2.755731922398589e-07, 2.08767569878681e-09,
-                                      -1.1470745597729725e-11, 4.779477332387385e-14, -1.5619206968586225e-16,
-                                      4.110317623312165e-19};
-static const double SIN_TERMS_REACH[11] = {0.0, 0.0, 0.0, 0.0, 0.0383, 0.1174, 0.2552, 0.4539, 0.7103, 1.0192, 1.3745};
-
-/* The fewest terms for |x| <= x_max (<= 1.3745: DRIFT_MAX_STEP is 1). */
-static int taylor_terms(double x_max) {
-    int terms = 4;
-    while (terms < 10 && x_max > SIN_TERMS_REACH[terms]) terms++;
-    return terms;
-}
-
-/* sin and cos of x[i], |x[i]| <= x_max, for i < count (the loops run over i innermost, so
- * they vectorise). */
-static void sincos_small_n(int count, const double *x, double x_max, double *sin_x, double *cos_x) {
-    const int terms = taylor_terms(x_max);
-    double z[DOP853_N_NODES];
-    for (int i = 0; i < count; i++) {
-        z[i] = x[i] * x[i];
-        sin_x[i] = SIN_TAYLOR[terms - 1];
-        cos_x[i] = COS_TAYLOR[terms];
-    }
-    for (int n = terms - 1; n >= 0; n--) {
-        for (int i = 0; i < count; i++) cos_x[i] = COS_TAYLOR[n] + z[i] * cos_x[i];
-        if (n < terms - 1)
-            for (int i = 0; i < count; i++) sin_x[i] = SIN_TAYLOR[n] + z[i] * sin_x[i];
-    }
-    for (int i = 0; i < count; i++) sin_x[i] *= x[i];
-}
-
-void drift_sincos_small(double x, double *sin_x, double *cos_x) { sincos_small_n(1, &x, fabs(x), sin_x, cos_x); }
-
-/* dop853_step_n's prepare on a fixed base: the vertical at the nodes of [t0, t0 + h]. The
- * polynomials run over all nodes at once (one loop per coefficient, which vectorises). */
-static void fixed_prepare(double t0, double h, void *work) {
-    DriftPropagator *p = (DriftPropagator *)work;
-    DriftNodes *nodes = &p->nodes;
-    if (t0 == nodes->t0 && h == nodes->h) return;
-    double x[DOP853_N_NODES], sx[DOP853_N_NODES], cx[DOP853_N_NODES];
-    for (int i = 0; i < DOP853_N_NODES; i++) x[i] = dop853_C[i] * h;
-    if (h <= DRIFT_MAX_STEP) {
-        sincos_small_n(DOP853_N_NODES, x, h, sx, cx); /* every c_i <= 1 */
-    } else {
-        for (int i = 0; i < DOP853_N_NODES; i++) {
-            sx[i] = sin(x[i]);
-            cx[i] = cos(x[i]);
-        }
-    }
-    const double c0 = cos(t0), s0 = sin(t0), r = p->field.cos_lat;
-    for (int i = 0; i < DOP853_N_NODES; i++) {
-        nodes->ux[i] = r * (c0 * cx[i] - s0 * sx[i]);
-        nodes->uy[i] = r * (s0 * cx[i] + c0 * sx[i]);
-    }
-    nodes->t0 = t0;
-    nodes->h = h;
-}
-
-/* dop853_step_n's eval on a fixed base: the field at a node with its vertical from fixed_prepare. */
-static inline void fixed_eval(int node, double t, const double *y, double *dydt, void *work) {
-    const DriftPropagator *p = (const DriftPropagator *)work;
-    (void)t;
-    drift_rhs_fixed(&p->field, p->nodes.ux[node], p->nodes.uy[node], p->field.sin_lat, y, dydt);
-}
-
 /* On a moving base: drift_rhs at the stage times. */
 static void moving_prepare(double t0, double h, void *work) { (void)t0, (void)h, (void)work; }
 
@@ -133,18 +62,27 @@ static void moving_eval(int node, double t, const double *y, double *dydt, void 
     drift_rhs(t, y, dydt, &((const DriftPropagator *)work)->field);
 }
 
+/* The point the integrator stands at: its tau and inertial axis. */
+static double current_tau(const DriftPropagator *p) { return p->uses_taylor ? p->taylor.t : p->ode.t; }
+
+static const double *current_axis(const DriftPropagator *p) { return p->uses_taylor ? p->taylor.k : p->ode.y; }
+
+static int has_stepped(const DriftPropagator *p) { return p->uses_taylor ? p->taylor.has_step : p->ode.has_dense; }
+
+static double stop_tau(const DriftPropagator *p) { return p->uses_taylor ? p->taylor.t_stop : p->ode.t_stop; }
+
+double drift_propagator_time(const DriftPropagator *p) { return current_tau(p); }
+
 static Dop853Status propagator_step(DriftPropagator *p) {
+    if (p->uses_taylor)
+        return drift_taylor_step(&p->taylor, &p->field) == 0 ? DOP853_OK : DOP853_NOT_FINITE;
     if (!dop853_state_valid(&p->ode) || p->ode.n != 3) return DOP853_BAD_ARGUMENT;
-    if (p->field.force.on) return dop853_step_n(&p->ode, moving_prepare, moving_eval, p, 3);
-    return dop853_step_n(&p->ode, fixed_prepare, fixed_eval, p, 3);
+    return dop853_step_n(&p->ode, moving_prepare, moving_eval, p, 3);
 }
 
 static void propagator_prepare_dense(DriftPropagator *p) {
     if (p->ode.n != 3 || !p->ode.has_dense || p->ode.dense_ready) return;
-    if (p->field.force.on)
-        dop853_prepare_dense_n(&p->ode, moving_prepare, moving_eval, p, 3);
-    else
-        dop853_prepare_dense_n(&p->ode, fixed_prepare, fixed_eval, p, 3);
+    dop853_prepare_dense_n(&p->ode, moving_prepare, moving_eval, p, 3);
 }
 
 Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, double rho0, double sigma0,
@@ -158,7 +96,10 @@ Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, 
     p->step_end.is_explicit = 1;
     p->step_start = p->step_end;
     p->field_since = 0.0;
-    p->nodes.t0 = p->nodes.h = 0.0;
+    p->uses_taylor = !field->force.on;
+    p->stepped = 0;
+    drift_taylor_init(&p->taylor, 0.0, p->k0, tolerance);
+    /* the moving base's integrator, ready for a first segment (drift_propagator_set_field) */
     return dop853_init(&p->ode, 3, 0.0, p->k0, tolerance, tolerance, DRIFT_MAX_STEP, drift_rhs, &p->field);
 }
 
@@ -175,14 +116,32 @@ void drift_sample_geometry(AxisSample *a) {
     a->drift_angle = a->initial ? 0.0 : great_circle_angle(a->k, a->k0);
 }
 
-void drift_propagator_set_stop(DriftPropagator *p, double tau_stop) { dop853_set_stop(&p->ode, tau_stop); }
+void drift_propagator_set_stop(DriftPropagator *p, double tau_stop) {
+    dop853_set_stop(&p->ode, tau_stop);
+    p->taylor.t_stop = tau_stop;
+}
 
 Dop853Status drift_propagator_set_field(DriftPropagator *p, const DriftField *field) {
-    if (p->ode.has_dense && p->ode.t != p->ode.t_stop) return DOP853_BAD_ARGUMENT;
+    if (p->stepped && current_tau(p) != stop_tau(p)) return DOP853_BAD_ARGUMENT;
+    const int taylor = !field->force.on;
+    const double tau = current_tau(p), t_stop = stop_tau(p);
+    double k[3];
+    for (int i = 0; i < 3; i++) k[i] = current_axis(p)[i];
     p->field = *field;
-    p->field_since = p->ode.t;
-    p->nodes.t0 = p->nodes.h = 0.0; /* the latitude may differ */
-    dop853_refresh_derivative(&p->ode, drift_rhs, &p->field);
+    p->field_since = tau;
+    if (taylor && !p->uses_taylor) {
+        drift_taylor_init(&p->taylor, tau, k, p->ode.rtol);
+        p->taylor.t_stop = t_stop;
+    } else if (!taylor && p->uses_taylor && p->taylor.has_step) {
+        /* from a fixed base to a moving one after steps: DOP853 starts afresh from here */
+        if (dop853_init(&p->ode, 3, tau, k, p->taylor.tol, p->taylor.tol, DRIFT_MAX_STEP, drift_rhs, &p->field) !=
+            DOP853_OK)
+            return DOP853_BAD_ARGUMENT;
+        dop853_set_stop(&p->ode, t_stop);
+    } else if (!taylor) {
+        dop853_refresh_derivative(&p->ode, drift_rhs, &p->field);
+    }
+    p->uses_taylor = taylor;
     return DOP853_OK;
 }
 
@@ -225,23 +184,30 @@ Dop853Status drift_propagator_force_segment(DriftPropagator *p, const DriftForce
 }
 
 Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample *out) {
-    if (!isfinite(tau) || tau > p->ode.t_stop || tau < p->field_since) return DOP853_BAD_ARGUMENT;
-    if (tau - p->ode.t > DRIFT_MAX_STEPS_PER_SAMPLE * DRIFT_MAX_STEP) return DOP853_TOO_MANY_STEPS;
+    if (!isfinite(tau) || tau > stop_tau(p) || tau < p->field_since) return DOP853_BAD_ARGUMENT;
+    if (tau - current_tau(p) > DRIFT_MAX_STEPS_PER_SAMPLE * DRIFT_MAX_STEP) return DOP853_TOO_MANY_STEPS;
     /* far more steps than any accepted parameter set needs: a bound, not a hang */
-    const double budget = fmin(DRIFT_STEPS_PER_TAU * (tau - p->ode.t) + DRIFT_MIN_STEP_BUDGET,
+    const double budget = fmin(DRIFT_STEPS_PER_TAU * (tau - current_tau(p)) + DRIFT_MIN_STEP_BUDGET,
                                DRIFT_MAX_STEPS_PER_SAMPLE);
-    for (double taken = 0; p->ode.t < tau; taken++) {
+    for (double taken = 0; current_tau(p) < tau; taken++) {
         if (taken > budget) return DOP853_TOO_MANY_STEPS;
         Dop853Status status = propagator_step(p);
         if (status != DOP853_OK) return status;
+        p->stepped = 1;
         p->step_start = p->step_end;
-        anchor_next(&p->step_start, p->ode.y, &p->step_end);
+        anchor_next(&p->step_start, current_axis(p), &p->step_end);
     }
     for (int i = 0; i < 3; i++) out->k0[i] = p->k0[i];
-    out->initial = !p->ode.has_dense; /* still at the initial point */
+    out->initial = !p->stepped; /* still at the initial point */
     if (out->initial) {
         for (int i = 0; i < 3; i++) out->k[i] = p->k0[i];
         out->anchor = p->step_end;
+    } else if (!has_stepped(p)) { /* where the base changed, before the next step */
+        for (int i = 0; i < 3; i++) out->k[i] = current_axis(p)[i];
+        out->anchor = p->step_end;
+    } else if (p->uses_taylor) {
+        drift_taylor_dense(&p->taylor, tau, out->k);
+        out->anchor = p->step_start;
     } else {
         /* lazy dense output: the 3 extra stages only when tau is inside the step */
         if (tau < p->ode.t) propagator_prepare_dense(p);

@@ -1,7 +1,8 @@
 /*
- * Numerical propagation of the full drift model: the vector equation integrated by
- * DOP853 with dense output, so the solution at any requested time comes from the
- * same sequence of integrator steps, whatever the caller's time grid.
+ * Numerical propagation of the full drift model: on a fixed base the Taylor series of the
+ * equation in the Earth's frame (drift_taylor.h), on a moving one DOP853 with dense output.
+ * Either way the solution at any requested time comes from the same sequence of integrator
+ * steps, whatever the caller's time grid.
  */
 #ifndef DRIFT_PROPAGATOR_H
 #define DRIFT_PROPAGATOR_H
@@ -10,6 +11,7 @@
 
 #include "dop853.h"
 #include "drift_field.h"
+#include "drift_taylor.h"
 
 /* Where the continuous azimuth of a point comes from: explicitly (the initial azimuth, or
  * the last defined one while the axis is on a pole, where atan2 means nothing), or as
@@ -22,22 +24,15 @@ typedef struct {
     int is_explicit;
 } AzimuthAnchor;
 
-/* The fixed-base vertical at the nodes of the integrator's current step [t0, t0 + h]:
- * up(t0 + c_i h) from cos, sin of t0 (one sincos a step) and of c_i h (polynomials, for
- * h <= DRIFT_MAX_STEP), where every stage would call cos and sin. A function of (t0, h)
- * and the latitude alone, so a copy of the propagator (an FMU state) stays consistent. */
-typedef struct {
-    double t0, h; /* the step the nodes belong to; h = 0: none */
-    double ux[DOP853_N_NODES], uy[DOP853_N_NODES];
-} DriftNodes;
-
 typedef struct {
     DriftField field;
+    int uses_taylor;    /* a fixed base: the Taylor integrator; a moving one: DOP853 */
+    int stepped;        /* a step has been taken (by either) */
+    DriftTaylor taylor;
     Dop853 ode;
-    DriftNodes nodes;
     double field_since; /* tau from which field holds (0, or the last drift_propagator_set_field) */
     double k0[3];
-    AzimuthAnchor step_start, step_end; /* at ode.t_old and ode.t */
+    AzimuthAnchor step_start, step_end; /* at the start and the end of the last step */
 } DriftPropagator;
 
 /* A sample: the axis, and what its geometry needs (drift_sample_geometry computes it only
@@ -51,7 +46,8 @@ typedef struct {
     int initial;        /* at the initial point: sigma is sigma0, the drift angle 0 */
 } AxisSample;
 
-/* hmax bounds the step in tau so the error estimate never spans a day unseen. */
+/* DOP853's hmax (a moving base) bounds the step in tau so the error estimate never spans a
+ * day unseen. */
 #define DRIFT_MAX_STEP 1.0
 /* Work bound of one sample call: with |m| <= 1 and tolerance >= 1e-15 a step is longer
  * than 1e-2 in tau, so this leaves a margin of 100. */
@@ -60,6 +56,9 @@ typedef struct {
 /* Absolute work bound of one sample call, whatever tau (under a second at -O2). A span
  * longer than this many steps of DRIFT_MAX_STEP cannot be reached and fails at once. */
 #define DRIFT_MAX_STEPS_PER_SAMPLE 1e6
+
+/* tau where the integrator stands (the end of its last step). */
+double drift_propagator_time(const DriftPropagator *p);
 
 /* Tolerances the integrator honours: double precision below, drift-worthy accuracy above. */
 #define DRIFT_TOLERANCE_FLOOR 1e-15
@@ -104,9 +103,6 @@ typedef struct {
  * not at a stop. On success note is the empty string. */
 Dop853Status drift_propagator_force_segment(DriftPropagator *p, const DriftForceSegment *segment, char *note,
                                             size_t size);
-/* sin x and cos x for |x| <= 1 by their Taylor polynomials, to rounding, with as few terms
- * as |x| allows (how the propagator computes the vertical at the nodes of a step). */
-void drift_sincos_small(double x, double *sin_x, double *cos_x);
 /* rho, sigma and drift_angle of a sample from its k: two atan2, a hypot and a cross product. */
 void drift_sample_geometry(AxisSample *a);
 /* The sigma of drift_sample_geometry alone (one atan2): for a caller that needs k and sigma. */

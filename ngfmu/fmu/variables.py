@@ -366,7 +366,7 @@ NGDRIFT = ModelSpec(
                *MOVING_BASE),
     sources=("models/NGDrift/ngdrift.c", "models/NGDrift/ngdrift_me.c",
              "models/NGDrift/ngdrift_noise.c", "core/noise.c", "core/drift_propagator.c",
-             "core/drift_field.c", "core/drift_jacobian.c", "core/dop853.c"),
+             "core/drift_taylor.c", "core/drift_field.c", "core/drift_jacobian.c", "core/dop853.c"),
     enumerations=(BASE,),
     max_input_derivative_order=2,
 )
@@ -475,7 +475,8 @@ NGCOMPENSATOR = ModelSpec(
              "core/harmonic_first.c", "core/harmonic_terms.c", "core/harmonic_second.c",
              "core/second_approximation.c",
              "core/second_order_terms.c",
-             "core/drift_propagator.c", "core/drift_field.c", "core/dop853.c"),
+             "core/drift_propagator.c", "core/drift_taylor.c", "core/drift_field.c",
+             "core/dop853.c"),
     enumerations=(COMPENSATION_METHOD, BASE),
     model_exchange="Co-Simulation only: the closed-form methods (none, first, improved) have "
     "no continuous states, and the states of second and numerical would change with the "

@@ -134,7 +134,7 @@ def compensator_costs(repeats: int = 5, harmonics: bool = False) -> list[dict[st
         ["first_approximation.c", "harmonic_first.c", "harmonic_terms.c", "harmonic_second.c",
          "second_approximation.c",
          "second_order_terms.c", "dop853.c",
-         "drift_field.c", "drift_propagator.c"])
+         "drift_field.c", "drift_propagator.c", "drift_taylor.c"])
     return _key_values(output, "method=")
 
 

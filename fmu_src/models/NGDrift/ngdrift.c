@@ -117,7 +117,7 @@ ModelStatus model_set_input_derivative(ModelState *state, int input_vr, int orde
 static ModelStatus sample_failed(const ModelState *state, double t_end, Dop853Status status, const ModelEnv *env) {
     char text[200];
     snprintf(text, sizeof text, "fmi2DoStep: integration to t = %.17g s failed at tau = %.17g: %s", t_end,
-             state->propagator.ode.t, dop853_status_message(status));
+             drift_propagator_time(&state->propagator), dop853_status_message(status));
     env->log(env, MODEL_LOG_ERROR, text);
     return MODEL_ERROR;
 }

@@ -110,7 +110,7 @@ static ModelStatus failed(const ModelState *s, const char *what, double t, Dop85
                           const ModelEnv *env) {
     char text[240];
     snprintf(text, sizeof text, "fmi2DoStep: %s at t = %.17g s failed at tau = %.17g: %s", what, t,
-             s->propagator.ode.t, dop853_status_message(status));
+             drift_propagator_time(&s->propagator), dop853_status_message(status));
     env->log(env, MODEL_LOG_ERROR, text);
     return MODEL_ERROR;
 }
