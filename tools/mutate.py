@@ -72,6 +72,7 @@ DOP853_TABLEAU = "fmu_src/core/dop853_tableau.h"
 DRIFT_FIELD_C = "fmu_src/core/drift_field.c"
 NGDRIFT_C = "fmu_src/models/NGDrift/ngdrift.c"
 PROPAGATOR = "fmu_src/core/drift_propagator.c"
+TAYLOR = "fmu_src/core/drift_taylor.c"
 DOP853_STEP = "fmu_src/core/dop853_step.h"
 VEHICLE = "fmu_src/core/vehicle_route.c"
 JET = "fmu_src/core/taylor_jet.c"
@@ -85,6 +86,10 @@ HARMONIC_FIRST = "fmu_src/core/harmonic_first.c"
 # shims compile only the files they need: no FMU build at all). make_references is left
 # out for these: it runs the fixed-base FMUs without noise, which none of them changes.
 SEGMENT_PROGRAMS = ("tests/test_drift_segments.py::test_program[plain-test_drift_segments]",)
+TAYLOR_PROGRAMS = (
+    "tests/test_drift_segments.py::test_program[plain-test_drift_taylor]",
+    "tests/test_drift_segments.py::test_default_tolerance_meets_1e5_arcsec_on_the_grid",
+)
 MOVING_NGDRIFT = (
     "tests/test_moving_base.py::test_g_ref_and_force_exponent_scale_the_drift",
     "tests/test_moving_base.py::test_held_table_through_fmpy_agrees_with_scipy",
@@ -136,9 +141,11 @@ FMUS_NEEDED: dict[str, tuple[str, ...]] = {
                      MOVING_WITH_DRIFT),
                     ("NGDrift",)),
     **dict.fromkeys((*VEHICLE_TESTS,
-                     "tests/test_vehicle.py::test_a_half_turn_to_port_of_the_heading_goes_to_starboard"),
+                     "tests/test_vehicle.py::"
+                     "test_a_half_turn_to_port_of_the_heading_goes_to_starboard"),
                     ("NGVehicle",)),
-    **dict.fromkeys((*SEGMENT_PROGRAMS, *NAVIGATION_VERTICAL, *MOVING_AVERAGING, *NOISE_SHIM,
+    **dict.fromkeys((*SEGMENT_PROGRAMS, *TAYLOR_PROGRAMS, *NAVIGATION_VERTICAL, *MOVING_AVERAGING,
+                     *NOISE_SHIM,
                      *HARMONIC_SHIM),
                     ()),
 }
@@ -271,6 +278,46 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the Jacobian's U_{j+1}' = 2 U_j + 2c U_j' - U_{j-1}' loses the factor 2 of U_j",
              (("fmu_src/core/drift_jacobian.c", "du_next = 2.0 * u + 2.0 * c * du - du_prev",
                "du_next = u + 2.0 * c * du - du_prev"),)),
+    # ---- the fixed base's Taylor integrator (drift_taylor.c)
+    Mutation("taylor-turn-sign",
+             "Taylor (two harmonics): the Earth's turn (K_y, -K_x, 0) with x's sign flipped",
+             ((TAYLOR, "- b1 * qn[0] + k[1]) * inv;", "- b1 * qn[0] - k[1]) * inv;"),),
+             (*TAYLOR_PROGRAMS, "tests/test_fmu_accuracy.py"), False),
+    Mutation("taylor-q-dropped",
+             "Taylor (two harmonics): b1 (U |K|^2 C - Q) loses Q in its z component",
+             ((TAYLOR, "- b0 * pn[2] - b1 * qn[2]) * inv;", "- b0 * pn[2]) * inv;"),),
+             (*TAYLOR_PROGRAMS, "tests/test_fmu_accuracy.py"), False),
+    Mutation("taylor-harmonics-v-sign",
+             "Taylor (more harmonics): V = U |K|^2 - P with P's sign flipped",
+             ((TAYLOR, "v[n][i] = (n == 0 ? U[i] * kk : 0.0) - pn[i];",
+               "v[n][i] = (n == 0 ? U[i] * kk : 0.0) + pn[i];"),),
+             (*TAYLOR_PROGRAMS,
+              "tests/test_harmonics.py::test_ngdrift_with_six_harmonics_matches_scipy_over_30_days"),
+             False),
+    Mutation("taylor-power-term",
+             "Taylor (more harmonics): C^(d+1) loses its j = n term",
+             ((TAYLOR, "powers[n][d] = partial[d - 1] + powers[n][d - 1] * powers[0][0];",
+               "powers[n][d] = partial[d - 1];"),),
+             (*TAYLOR_PROGRAMS,
+              "tests/test_harmonics.py::test_ngdrift_with_six_harmonics_matches_scipy_over_30_days"),
+             False),
+    Mutation("taylor-low-order",
+             "Taylor: the series degree halved (0.35 ln(1/tol) for 0.7)",
+             ((TAYLOR, "ceil(0.7 * -log(tol))", "ceil(0.35 * -log(tol))"),),
+             TAYLOR_PROGRAMS, False),
+    Mutation("taylor-stop-overshoot",
+             "Taylor: a step that reaches the stop ends at t + h, not on the stop",
+             ((TAYLOR, "s->t = ends_at_stop ? s->t_stop : s->t + h;", "s->t = s->t + h;"),),
+             (*TAYLOR_PROGRAMS, *NOISE_FMU), False),
+    Mutation("taylor-rotation-sign",
+             "Taylor: the Earth-frame axis turned back to the inertial frame by -tau",
+             ((TAYLOR, "k[0] = c * K[0] - s * K[1];\n    k[1] = s * K[0] + c * K[1];",
+               "k[0] = c * K[0] + s * K[1];\n    k[1] = -s * K[0] + c * K[1];"),),
+             (*TAYLOR_PROGRAMS, "tests/test_fmu_accuracy.py"), False),
+    Mutation("taylor-step-last-term-ignored",
+             "Taylor: the step from the term before last only (the last term's bound dropped)",
+             ((TAYLOR, "for (int n = p - 1; n <= p; n++) {", "for (int n = p - 1; n < p; n++) {"),),
+             TAYLOR_PROGRAMS, False),
     # ---- the moving base: n = f/|f|, the scale (|f|/g_ref)^p, the quadratic f of a segment
     Mutation("moving-force-half-f2",
              "moving base: f + f' d + f'' d^2/2 loses the 1/2 of f''",
@@ -323,7 +370,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              (*SEGMENT_PROGRAMS, *MOVING_NGDRIFT, *NOISE_FMU), False),
     Mutation("segment-field-since-zero",
              "field segments: samples behind the last field change are no longer refused",
-             ((PROPAGATOR, "p->field_since = p->ode.t;", "p->field_since = 0.0;"),),
+             ((PROPAGATOR, "p->field_since = tau;", "p->field_since = 0.0;"),),
              SEGMENT_PROGRAMS, False),
     Mutation("segment-stop-behind-refused",
              "dop853_set_stop: a stop at the current time is ignored (> for >=)",
