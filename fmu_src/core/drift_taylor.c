@@ -159,12 +159,17 @@ static double max_abs3(const DriftTaylor *s, int n) {
     return fmax(fabs(s->series[0][n]), fmax(fabs(s->series[1][n]), fabs(s->series[2][n])));
 }
 
+/* The series at ds, its even and odd terms as two polynomials in ds^2: six independent
+ * chains of half the length, where one Horner chain a component waits on each step. */
 static void horner(const DriftTaylor *s, double ds, double K[3]) {
+    const int p = s->order, top_even = p - p % 2, top_odd = p - 1 + p % 2;
+    const double ds2 = ds * ds;
     for (int i = 0; i < 3; i++) {
         const double *c = s->series[i];
-        double sum = c[s->order];
-        for (int n = s->order - 1; n >= 0; n--) sum = c[n] + ds * sum;
-        K[i] = sum;
+        double even = c[top_even], odd = c[top_odd];
+        for (int n = top_even - 2; n >= 0; n -= 2) even = c[n] + ds2 * even;
+        for (int n = top_odd - 2; n >= 1; n -= 2) odd = c[n] + ds2 * odd;
+        K[i] = even + ds * odd;
     }
 }
 
