@@ -29,8 +29,10 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import lief
+if TYPE_CHECKING:
+    import lief
 
 from ngfmu.fmu import compiler as cc
 
@@ -353,7 +355,17 @@ def compile_for(target: Target | str, sources_dir: Path, c_files: Sequence[str],
 # ---- reading binaries --------------------------------------------------------------
 
 
+def _lief():  # noqa: ANN202 (the module, imported on first use)
+    """LIEF, imported when a binary is first read: its import takes half a second, which
+    every command that only names the build's paths (the command line, the Monte Carlo
+    workers) would otherwise pay."""
+    import lief
+
+    return lief
+
+
 def _quiet() -> lief.logging.Scoped:
+    lief = _lief()
     # zig writes an empty LC_FUNCTION_STARTS, which LIEF reports on stderr while parsing
     # ("Can't read value at offset"); a file LIEF cannot read still fails loudly below.
     return lief.logging.level_scope(lief.logging.LEVEL.CRITICAL)
@@ -361,6 +373,7 @@ def _quiet() -> lief.logging.Scoped:
 
 def _parse(binary: Path) -> lief.ELF.Binary | lief.PE.Binary | lief.MachO.FatBinary:
     """The ELF or PE image, or the Mach-O slices (one for a thin file), of ``binary``."""
+    lief = _lief()
     path = str(binary)
     with _quiet():
         if lief.is_elf(path):
@@ -393,9 +406,13 @@ class MachOSlice:
 
 
 _CPU_TYPES = {0x01000007: "x86_64", 0x0100000C: "arm64"}
-_LC = lief.MachO.LoadCommand.TYPE
-_DYLIB_COMMANDS = frozenset({_LC.LOAD_DYLIB, _LC.LAZY_LOAD_DYLIB, _LC.LOAD_WEAK_DYLIB,
-                             _LC.REEXPORT_DYLIB, _LC.LOAD_UPWARD_DYLIB})
+
+
+def _dylib_commands() -> frozenset[object]:
+    """The load commands that name a linked dylib."""
+    lc = _lief().MachO.LoadCommand.TYPE
+    return frozenset({lc.LOAD_DYLIB, lc.LAZY_LOAD_DYLIB, lc.LOAD_WEAK_DYLIB,
+                      lc.REEXPORT_DYLIB, lc.LOAD_UPWARD_DYLIB})
 
 
 def _version(parts: Sequence[int]) -> str:
@@ -404,27 +421,30 @@ def _version(parts: Sequence[int]) -> str:
 
 
 def _slice(image: lief.MachO.Binary) -> MachOSlice:
+    lief = _lief()
     build_minos = version_min = None
     for command in image.commands:
         if (isinstance(command, lief.MachO.BuildVersion)
                 and command.platform == lief.MachO.BuildVersion.PLATFORMS.MACOS):
             build_minos = _version(command.minos)
         elif (isinstance(command, lief.MachO.VersionMin)
-              and command.command == _LC.VERSION_MIN_MACOSX):
+              and command.command == lief.MachO.LoadCommand.TYPE.VERSION_MIN_MACOSX):
             version_min = _version(command.version)
     cputype = int(image.header.cpu_type)
+    dylib_commands = _dylib_commands()
     return MachOSlice(
         arch=_CPU_TYPES.get(cputype, f"{cputype:#x}"), cputype=cputype,
         cpusubtype=int(image.header.cpu_subtype),
         exports=frozenset(name[1:] if name.startswith("_") else name
                           for name in (symbol.name for symbol in image.exported_symbols)),
         libraries=tuple(library.name for library in image.libraries
-                        if library.command in _DYLIB_COMMANDS),
+                        if library.command in dylib_commands),
         min_macos=build_minos or version_min)
 
 
 def macho_slices(binary: Path) -> list[MachOSlice]:
     """The architectures of a Mach-O file: one for a thin image, each of a fat one."""
+    lief = _lief()
     parsed = _parse(binary)
     if not isinstance(parsed, lief.MachO.FatBinary):
         raise BinaryFormatError(f"{binary} is not a Mach-O file")
@@ -444,6 +464,7 @@ def exported_symbols(binary: Path) -> set[str]:
     export trie and LC_SYMTAB), without the leading underscore; for a fat file the union
     of its slices (see :func:`macho_slices` for each).
     """
+    lief = _lief()
     parsed = _parse(binary)
     if isinstance(parsed, lief.ELF.Binary):
         exportable = (lief.ELF.Symbol.BINDING.GLOBAL, lief.ELF.Symbol.BINDING.WEAK)
@@ -464,6 +485,7 @@ def imported_libraries(binary: Path) -> list[str]:
     """The shared libraries a binary loads (read with LIEF): ELF DT_NEEDED, PE import and
     delay-import DLL names, Mach-O LC_LOAD_DYLIB (and kin) install names, in file order,
     no duplicates."""
+    lief = _lief()
     parsed = _parse(binary)
     if isinstance(parsed, lief.ELF.Binary):
         names = list(parsed.libraries)

@@ -72,7 +72,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -94,8 +94,10 @@ from ngfmu.fmu.variables import (
     RAD_TO_ARCSEC,
     ModelSpec,
 )
-from ngfmu.models import vehicle as vehicle_model
 from ngfmu.units import KNOT
+
+if TYPE_CHECKING:
+    from ngfmu.models import vehicle as vehicle_model
 
 METHODS: tuple[str, ...] = tuple(name for name, _ in COMPENSATION_METHOD.items)
 """The compensation methods, in the order of their enumeration values 0..4."""
@@ -335,6 +337,10 @@ class Vehicle:
     def model(self) -> vehicle_model.Vehicle:
         """The route and sea motion in SI units (rad, m/s, s, m), as
         :class:`ngfmu.models.vehicle.Vehicle`, the independent twin of NGVehicle."""
+        # imported here: the twin needs scipy's integrators, which the many users of a
+        # scenario that never build its model (the Monte Carlo workers) need not load
+        from ngfmu.models import vehicle as vehicle_model
+
         if self.track is not None:
             raise ValueError("a recorded trajectory has no NGVehicle route")
         sea = {axis: tuple(vehicle_model.Sinusoid(w.amplitude_m, w.period_s,
