@@ -294,6 +294,27 @@ def test_histogram_in_c_counts_as_numpy(binaries: mc.Binaries) -> None:
         runner.close()
 
 
+def test_packed_histogram_pairs_unpack_to_the_same_pairs() -> None:
+    """The batch files' packing of the histogram's (flat index, count) pairs: the same pairs
+    back, in small unsigned types (steps within two histograms' widths, counts of a batch)."""
+    rng = np.random.default_rng(5)
+    residual = np.abs(rng.standard_cauchy((500, 721))) * 10.0 ** rng.uniform(-4, 3, 721)
+    residual[:, 0] = 0.0  # every run in one bin
+    index, count = mc.ResidualHistogram.sparse(residual)
+    steps, small = mc.ResidualHistogram.packed(index, count)
+    assert steps.dtype == np.uint16
+    assert small.dtype == np.uint16
+    assert int(small.max()) == 500
+    back_index, back_count = mc.ResidualHistogram.unpacked(steps, small)
+    np.testing.assert_array_equal(back_index, index)
+    np.testing.assert_array_equal(back_count, count)
+    # a single pair and counts that fit a byte
+    steps, small = mc.ResidualHistogram.packed(np.array([7], np.int32), np.array([3], np.int32))
+    assert steps.dtype == np.uint8
+    assert small.dtype == np.uint8
+    assert [int(v) for v in mc.ResidualHistogram.unpacked(steps, small)[0]] == [7]
+
+
 def test_batch_files_hold_the_arrays_exactly(tmp_path: Path) -> None:
     """A batch file (zlib level 1) reads back as the same arrays, dtypes and shapes."""
     rng = np.random.default_rng(2)

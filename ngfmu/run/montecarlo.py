@@ -128,7 +128,7 @@ _DRAWS = 11
 """Draws per run: 4 true-m, 4 calibration, latitude, rho0 normals, 1 uniform for sigma0."""
 _HARMONIC_DRAWS = 2 * len(HARMONICS)
 """Then, in a study with higher harmonics: 8 true-m and 8 calibration normals."""
-_FORMAT = 4
+_FORMAT = 5
 """Version of the batch files: part of the fingerprint."""
 
 
@@ -347,6 +347,22 @@ class ResidualHistogram:
         flat = (np.arange(arcsec.shape[1]) * N_BINS + bin_index(arcsec)).ravel()
         index, count = np.unique(flat, return_counts=True)
         return index.astype(np.int32), count.astype(np.int32)
+
+    @staticmethod
+    def packed(index: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sparse`'s pairs as a batch file keeps them: each index as its step from the
+        one before (from -1), both in the smallest unsigned type that holds them. The
+        indices rise by at most two histograms' widths, the counts are at most the batch's
+        runs: a file a third the size, and as much less for the client to compress."""
+        steps = np.diff(np.asarray(index, dtype=np.int64), prepend=-1)
+        count = np.asarray(count)
+        return (steps.astype(np.min_scalar_type(int(steps.max(initial=0)))),
+                count.astype(np.min_scalar_type(int(count.max(initial=0)))))
+
+    @staticmethod
+    def unpacked(steps: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The (flat index, count) pairs of :meth:`packed`."""
+        return np.cumsum(steps, dtype=np.int64) - 1, count.astype(np.int64)
 
     def add_sparse(self, index: np.ndarray, count: np.ndarray, minimum: np.ndarray,
                    maximum: np.ndarray) -> None:
@@ -628,8 +644,9 @@ def run_batch(scenario: Scenario, config: MonteCarloConfig, binaries: Binaries, 
     """Sample and run runs ``start .. stop - 1``; the dask task.
 
     Returns the inputs, ``max_residual`` and ``final_residual`` (arcsec) per run, the
-    residuals binned per output time (``hist_index``, ``hist_count``, ``hist_min``,
-    ``hist_max``, see :class:`ResidualHistogram`) and the compute time ``seconds``."""
+    residuals binned per output time (``hist_step`` and ``hist_count``, packed by
+    :meth:`ResidualHistogram.packed`; ``hist_min``, ``hist_max``, see
+    :class:`ResidualHistogram`) and the compute time ``seconds``."""
     runner = cached_runner(binaries)
     inputs = sample_inputs(scenario, config, start, stop)
     began = time.perf_counter()
@@ -642,9 +659,9 @@ def run_batch(scenario: Scenario, config: MonteCarloConfig, binaries: Binaries, 
     if not np.isfinite(residual).all():
         bad = int(np.flatnonzero(~np.isfinite(residual).all(axis=1))[0])
         raise MonteCarloError(f"run {start + bad}: a residual is not finite")
-    index, count = runner.histogram(residual)
+    steps, count = ResidualHistogram.packed(*runner.histogram(residual))
     return {**inputs, "max_residual": residual.max(axis=1), "final_residual": residual[:, -1],
-            "hist_index": index, "hist_count": count, "hist_min": residual.min(axis=0),
+            "hist_step": steps, "hist_count": count, "hist_min": residual.min(axis=0),
             "hist_max": residual.max(axis=0),
             "seconds": np.array(time.perf_counter() - began)}
 
@@ -678,7 +695,9 @@ def batch_path(out_dir: Path, start: int, stop: int) -> Path:
 
 BATCH_COMPRESSION_LEVEL = 1
 """zlib level of the batch files: the fastest (the client compresses every batch beside the
-workers; level 6, numpy's savez_compressed, takes 4.5 times as long for files 6 % smaller)."""
+workers; level 6, numpy's savez_compressed, takes 4.5 times as long for files 6 % smaller).
+The histogram's pairs are packed first (:meth:`ResidualHistogram.packed`): 7 ms a batch of
+500 30-day runs and 141 kB, where the plain int32 pairs took 20 ms and 338 kB."""
 
 
 def _save_batch(path: Path, stamp: str, result: dict[str, np.ndarray]) -> None:
@@ -949,8 +968,8 @@ def write_outputs(scenario: Scenario, out_dir: Path, kept: list[tuple[int, int, 
         summary.write(",".join(summary_columns(sampled_coefficients(scenario))) + "\n")
         for batch in load_batches(kept):
             summary.write(_summary_lines(batch))
-            histogram.add_sparse(batch["hist_index"], batch["hist_count"], batch["hist_min"],
-                                 batch["hist_max"])
+            pairs = ResidualHistogram.unpacked(batch["hist_step"], batch["hist_count"])
+            histogram.add_sparse(*pairs, batch["hist_min"], batch["hist_max"])
             flags = batch["clipped"].astype(np.int64)
             clipped_runs += int(np.count_nonzero(flags))
             for j, name in enumerate(CLIPPED_INPUTS):
