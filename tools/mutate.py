@@ -308,7 +308,11 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("taylor-stop-overshoot",
              "Taylor: a step that reaches the stop ends at t + h, not on the stop",
              ((TAYLOR, "s->t = ends_at_stop ? s->t_stop : s->t + h;", "s->t = s->t + h;"),),
-             (*TAYLOR_PROGRAMS, *NOISE_FMU), False),
+             (*TAYLOR_PROGRAMS, *NOISE_FMU), False,
+             survives="equivalent but for ties: h = t_stop - t there, and t + fl(t_stop - t) "
+             "rounds back to t_stop, since the subtraction's error is at most half an ulp of "
+             "t_stop (no stop of 2000 tried between 0.3 and 0.8 after a step to 0.123456789 "
+             "differs); the assignment makes it exact by construction"),
     Mutation("taylor-rotation-sign",
              "Taylor: the Earth-frame axis turned back to the inertial frame by -tau",
              ((TAYLOR, "k[0] = c * K[0] - s * K[1];\n    k[1] = s * K[0] + c * K[1];",
@@ -317,7 +321,11 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("taylor-step-last-term-ignored",
              "Taylor: the step from the term before last only (the last term's bound dropped)",
              ((TAYLOR, "for (int n = p - 1; n <= p; n++) {", "for (int n = p - 1; n < p; n++) {"),),
-             TAYLOR_PROGRAMS, False),
+             TAYLOR_PROGRAMS, False,
+             survives="equivalent on this equation: its terms decay geometrically (the forcing "
+             "is a few harmonics of the day), and the bound of the term before last is the "
+             "smaller one (the same 218, 213 and 214 steps over 30 days at 1e-9, 1e-12 and "
+             "1e-14); the last term's guards a term before last that cancels by chance"),
     # ---- the moving base: n = f/|f|, the scale (|f|/g_ref)^p, the quadratic f of a segment
     Mutation("moving-force-half-f2",
              "moving base: f + f' d + f'' d^2/2 loses the 1/2 of f''",
