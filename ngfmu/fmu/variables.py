@@ -234,8 +234,9 @@ SITE_AND_AXIS = (
 
 TOLERANCE = Variable(
     "tolerance", "Real", "parameter", "fixed",
-    "Relative and absolute tolerance of the integrator when fmi2SetupExperiment "
-    "defines none (dimensionless)",
+    "Integrator tolerance when fmi2SetupExperiment defines none (dimensionless): DOP853's "
+    "relative and absolute tolerance; the full model on a fixed base (Taylor series) takes "
+    "it as the truncation each step may leave on the unit axis",
     start=1e-12, minimum=1e-15, maximum=1e-3)
 
 _STATES = ("k_x", "k_y", "k_z")
