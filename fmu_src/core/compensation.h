@@ -7,6 +7,7 @@
 #define COMPENSATION_H
 
 #include "dop853.h"
+#include "drift_field.h"
 #include "harmonic_terms.h"
 #include "second_order_terms.h"
 
@@ -151,15 +152,19 @@ typedef struct {
     double sigma_bar0; /* azimuth of K0 (sigma0 where K0 is on a pole) */
     double pole;       /* +-1 where K0 is exactly on a pole (it stays there; averaged unused), else 0 */
     double tau_last;   /* tau of the last prediction (0 after init) */
-    double sigma_last; /* azimuth of the last prediction, for continuity */
+    AzimuthAnchor anchor; /* the azimuth of the last prediction, for continuity */
     int harmonics;     /* a harmonic above the second: hs replaces coef and ucoef */
     HarmonicSecond hs;
 } SecondApproximation;
 
 /* Returns DOP853_OK, or the integrator's error for the averaged equation. */
 Dop853Status second_approximation_init(SecondApproximation *sa, const DriftEstimate *p, double tolerance);
-/* The axis at tau, tau not before the previous call's tau. */
+/* The axis at tau, tau not before the previous call's tau, and with sigma != NULL its
+ * continuous azimuth (the turns are counted at every call; the azimuth itself costs an
+ * atan2, which a caller that reads it rarely leaves to second_approximation_sigma). */
 Dop853Status second_approximation_axis(SecondApproximation *sa, double tau, double k[3], double *sigma);
+/* The continuous azimuth of the last prediction (sigma0 before the first). */
+double second_approximation_sigma(const SecondApproximation *sa);
 
 /* ---- methods 1, 2, 3 on a moving base (moving-base.md; tools/derive_moving.py) ---------
  * The vertical of the vehicle's geodetic position, up = (cos phi cos theta, cos phi sin theta,

@@ -139,6 +139,50 @@ double axis_azimuth_near(const double k[3], double reference) {
     return reference + (offset - two_pi * floor(offset / two_pi + 0.5));
 }
 
+#define TWO_PI 6.283185307179586
+
+/* Below this x^2 + y^2 (as axis_azimuth_near's 1e-14) the azimuth is rounding noise. */
+static int on_pole(const double k[2]) { return k[0] * k[0] + k[1] * k[1] < 1e-28; }
+
+double azimuth_anchor_sigma(const AzimuthAnchor *a) {
+    return a->is_explicit ? a->sigma : atan2(a->xy[1], a->xy[0]) + TWO_PI * a->turns;
+}
+
+/* +1 when the shorter way from a to b (in the xy-plane) crosses the negative x axis
+ * counterclockwise (atan2 jumps from pi to -pi), -1 clockwise, else 0. atan2's branch cut
+ * follows the sign bit of y. Steps turn the axis by far less than pi about xi3. */
+static double branch_crossings(const double a[2], const double b[2]) {
+    const int a_upper = !signbit(a[1]), b_upper = !signbit(b[1]);
+    if (a_upper == b_upper) return 0.0;
+    const double cross = a[0] * b[1] - a[1] * b[0];
+    if (a_upper && cross > 0) return 1.0;
+    if (!a_upper && cross < 0) return -1.0;
+    return 0.0;
+}
+
+void azimuth_anchor_next(const AzimuthAnchor *from, const double k[3], AzimuthAnchor *to) {
+    const double xy[2] = {k[0], k[1]};
+    if (!from->is_explicit && !on_pole(xy)) {
+        to->turns = from->turns + branch_crossings(from->xy, xy);
+        to->is_explicit = 0;
+    } else {
+        const double sigma = axis_azimuth_near(k, azimuth_anchor_sigma(from));
+        to->is_explicit = on_pole(xy);
+        to->sigma = sigma;
+        to->turns = to->is_explicit ? 0.0 : nearbyint((sigma - atan2(xy[1], xy[0])) / TWO_PI);
+    }
+    to->xy[0] = xy[0];
+    to->xy[1] = xy[1];
+}
+
+void azimuth_anchor_start(const double k[3], double sigma, AzimuthAnchor *a) {
+    a->xy[0] = k[0];
+    a->xy[1] = k[1];
+    a->turns = 0.0;
+    a->sigma = sigma;
+    a->is_explicit = 1;
+}
+
 double great_circle_angle(const double a[3], const double b[3]) {
     const double cross[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
     const double dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];

@@ -106,6 +106,25 @@ static inline void drift_rhs_fixed(const DriftField *field, double ux, double uy
 }
 
 /* Axis geometry. */
+/* Where the continuous azimuth of a point comes from: explicitly (the initial azimuth, or
+ * the last defined one while the axis is on a pole, where atan2 means nothing), or as
+ * atan2(k_y, k_x) + 2 pi turns. Counting turns per step is a few comparisons, where
+ * unwrapping each step's azimuth would cost an atan2. */
+typedef struct {
+    double xy[2];   /* k_x, k_y of the point */
+    double turns;   /* whole turns, when not explicit */
+    double sigma;   /* the azimuth itself, when explicit */
+    int is_explicit;
+} AzimuthAnchor;
+
+/* The anchor of an explicit azimuth sigma at the point k (an initial axis). */
+void azimuth_anchor_start(const double k[3], double sigma, AzimuthAnchor *a);
+/* The anchor of point k whose azimuth is the one nearest to from's (axis_azimuth_near), for
+ * points less than pi apart in azimuth: counting the turns is a few comparisons. */
+void azimuth_anchor_next(const AzimuthAnchor *from, const double k[3], AzimuthAnchor *to);
+/* The continuous azimuth at the anchor's point (one atan2, none when explicit). */
+double azimuth_anchor_sigma(const AzimuthAnchor *a);
+
 void axis_from_angles(double rho, double sigma, double k[3]);
 double axis_polar_distance(const double k[3]);
 /* The azimuth atan2(k_y, k_x) on the branch nearest to reference; the reference

@@ -16,44 +16,6 @@ double drift_usable_tolerance(double requested, char *note, size_t size) {
     return tol;
 }
 
-#define TWO_PI 6.283185307179586
-
-/* Below this x^2 + y^2 (as axis_azimuth_near's 1e-14) the azimuth is rounding noise. */
-static int on_pole(const double k[2]) { return k[0] * k[0] + k[1] * k[1] < 1e-28; }
-
-/* The continuous azimuth at the anchor's point. */
-static double anchor_azimuth(const AzimuthAnchor *a) {
-    return a->is_explicit ? a->sigma : atan2(a->xy[1], a->xy[0]) + TWO_PI * a->turns;
-}
-
-/* +1 when the shorter way from a to b (in the xy-plane) crosses the negative x axis
- * counterclockwise (atan2 jumps from pi to -pi), -1 clockwise, else 0. atan2's branch cut
- * follows the sign bit of y. Steps turn the axis by far less than pi about xi3. */
-static double branch_crossings(const double a[2], const double b[2]) {
-    const int a_upper = !signbit(a[1]), b_upper = !signbit(b[1]);
-    if (a_upper == b_upper) return 0.0;
-    const double cross = a[0] * b[1] - a[1] * b[0];
-    if (a_upper && cross > 0) return 1.0;
-    if (!a_upper && cross < 0) return -1.0;
-    return 0.0;
-}
-
-/* The anchor of point k whose azimuth is the one nearest to from's (axis_azimuth_near). */
-static void anchor_next(const AzimuthAnchor *from, const double k[3], AzimuthAnchor *to) {
-    const double xy[2] = {k[0], k[1]};
-    if (!from->is_explicit && !on_pole(xy)) {
-        to->turns = from->turns + branch_crossings(from->xy, xy);
-        to->is_explicit = 0;
-    } else {
-        const double sigma = axis_azimuth_near(k, anchor_azimuth(from));
-        to->is_explicit = on_pole(xy);
-        to->sigma = sigma;
-        to->turns = to->is_explicit ? 0.0 : nearbyint((sigma - atan2(xy[1], xy[0])) / TWO_PI);
-    }
-    to->xy[0] = xy[0];
-    to->xy[1] = xy[1];
-}
-
 /* On a moving base: drift_rhs at the stage times. */
 static void moving_prepare(double t0, double h, void *work) { (void)t0, (void)h, (void)work; }
 
@@ -89,11 +51,7 @@ Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, 
                                    double tolerance) {
     p->field = *field;
     axis_from_angles(rho0, sigma0, p->k0);
-    p->step_end.xy[0] = p->k0[0];
-    p->step_end.xy[1] = p->k0[1];
-    p->step_end.turns = 0.0;
-    p->step_end.sigma = sigma0;
-    p->step_end.is_explicit = 1;
+    azimuth_anchor_start(p->k0, sigma0, &p->step_end);
     p->step_start = p->step_end;
     p->field_since = 0.0;
     p->uses_taylor = !field->force.on;
@@ -106,8 +64,8 @@ Dop853Status drift_propagator_init(DriftPropagator *p, const DriftField *field, 
 double drift_sample_azimuth(const AxisSample *a) {
     if (a->initial) return a->anchor.sigma;
     AzimuthAnchor here;
-    anchor_next(&a->anchor, a->k, &here);
-    return anchor_azimuth(&here);
+    azimuth_anchor_next(&a->anchor, a->k, &here);
+    return azimuth_anchor_sigma(&here);
 }
 
 void drift_sample_geometry(AxisSample *a) {
@@ -195,7 +153,7 @@ Dop853Status drift_propagator_sample(DriftPropagator *p, double tau, AxisSample 
         if (status != DOP853_OK) return status;
         p->stepped = 1;
         p->step_start = p->step_end;
-        anchor_next(&p->step_start, current_axis(p), &p->step_end);
+        azimuth_anchor_next(&p->step_start, current_axis(p), &p->step_end);
     }
     for (int i = 0; i < 3; i++) out->k0[i] = p->k0[i];
     out->initial = !p->stepped; /* still at the initial point */

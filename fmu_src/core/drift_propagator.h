@@ -13,16 +13,6 @@
 #include "drift_field.h"
 #include "drift_taylor.h"
 
-/* Where the continuous azimuth of a point comes from: explicitly (the initial azimuth, or
- * the last defined one while the axis is on a pole, where atan2 means nothing), or as
- * atan2(k_y, k_x) + 2 pi turns. Counting turns per step is a few comparisons, where
- * unwrapping each step's azimuth would cost an atan2. */
-typedef struct {
-    double xy[2];   /* k_x, k_y of the point */
-    double turns;   /* whole turns, when not explicit */
-    double sigma;   /* the azimuth itself, when explicit */
-    int is_explicit;
-} AzimuthAnchor;
 
 typedef struct {
     DriftField field;

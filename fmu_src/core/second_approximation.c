@@ -157,7 +157,7 @@ Dop853Status second_approximation_init(SecondApproximation *sa, const DriftEstim
     invert_initial(sa, k0, sa->K0);
     const double mu0 = sa->K0[2], nu0 = hypot(sa->K0[0], sa->K0[1]);
     sa->sigma_bar0 = nu0 > 0.0 ? atan2(sa->K0[1], sa->K0[0]) : p->sigma0;
-    sa->sigma_last = p->sigma0;
+    azimuth_anchor_start(k0, p->sigma0, &sa->anchor);
     sa->tau_last = 0.0;
     const double ratio = mu0 / nu0; /* +-inf on a pole (|mu0| = 1 there) */
     if (!isfinite(ratio)) {
@@ -205,8 +205,12 @@ Dop853Status second_approximation_axis(SecondApproximation *sa, double tau, doub
     k[0] = ct * v[0] - st * v[1];
     k[1] = st * v[0] + ct * v[1];
     k[2] = v[2];
-    *sigma = axis_azimuth_near(k, sa->sigma_last);
-    sa->sigma_last = *sigma;
+    AzimuthAnchor next;
+    azimuth_anchor_next(&sa->anchor, k, &next);
+    sa->anchor = next;
+    if (sigma != NULL) *sigma = azimuth_anchor_sigma(&sa->anchor);
     sa->tau_last = tau;
     return DOP853_OK;
 }
+
+double second_approximation_sigma(const SecondApproximation *sa) { return azimuth_anchor_sigma(&sa->anchor); }

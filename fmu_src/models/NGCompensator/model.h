@@ -15,6 +15,7 @@ typedef struct {
     double sigma_hat;             /* last predicted azimuth (method 0 and continuity) */
     int pole_reported;            /* the singular-at-the-pole note of method 2 was logged */
     int derived_stale;            /* rho_hat and residual not yet computed for the current values */
+    int sigma_stale;              /* method 3: sigma_hat not yet computed for the current prediction */
     /* base = moving (moving-base.md) */
     int moving;
     double g_ref, force_exponent; /* m/s^2, 1 */

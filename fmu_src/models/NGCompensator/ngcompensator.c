@@ -260,6 +260,7 @@ ModelStatus model_initialize(ModelState *state, ModelValues *values, double star
     state->sigma_hat = p.sigma0;
     state->pole_reported = 0;
     state->derived_stale = 0;
+    state->sigma_stale = 0;
     first_approximation_init(&state->first, &p);
     Dop853Status status = DOP853_OK;
     state->tau_now = 0.0;
@@ -309,7 +310,9 @@ static Dop853Status fixed_do_step(ModelState *state, double tau, double t_end, d
         }
         break;
     case COMPENSATIONMETHOD_SECOND:
-        status = second_approximation_axis(&state->second, tau, k, sigma);
+        /* the azimuth (an atan2, a quarter of the method's cost an output) when it is read */
+        status = second_approximation_axis(&state->second, tau, k, NULL);
+        state->sigma_stale = 1;
         break;
     case COMPENSATIONMETHOD_NUMERICAL: {
         AxisSample a;
@@ -352,6 +355,12 @@ ModelStatus model_do_step(ModelState *state, ModelValues *values, double t_end, 
 ModelStatus model_prepare_reals(ModelState *state, ModelValues *values, const unsigned int *vr, size_t nvr,
                                 const ModelEnv *env) {
     (void)env;
+    for (size_t i = 0; state->sigma_stale && i < nvr; i++) {
+        if (vr[i] == VR_sigma_hat) {
+            state->sigma_hat = values->real[R_sigma_hat] = second_approximation_sigma(&state->second);
+            state->sigma_stale = 0;
+        }
+    }
     if (!state->derived_stale) return MODEL_OK;
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] == VR_rho_hat || vr[i] == VR_residual) {
