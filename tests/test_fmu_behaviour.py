@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -159,10 +160,14 @@ def _run_case(fmu, m11):
 def test_instances_in_threads_give_serial_bits(ngdrift_fmu):
     cases = [0.001 * (i + 1) for i in range(8)]
     serial = [_run_case(ngdrift_fmu, m) for m in cases]
+    cwd = os.getcwd()
     with ThreadPoolExecutor(max_workers=8) as pool:
         parallel = list(pool.map(lambda m: _run_case(ngdrift_fmu, m), cases))
     for a, b in zip(serial, parallel, strict=True):
         assert a.tobytes() == b.tobytes()
+    # fmpy loads a library from inside its folder (os.chdir): the instances take turns, so
+    # the process is back where it was, not in a removed instance's folder
+    assert os.getcwd() == cwd
 
 
 def test_damaged_serialized_state_is_refused(inst):

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import shutil
 import tempfile
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from ctypes import byref
 from dataclasses import dataclass
@@ -63,6 +65,10 @@ class LogRecord:
 # fmpy's variadic-logger proxy keeps ONE Python logger for the whole process, so every
 # instance shares this one, never-freed callback; componentEnvironment tells whose it is.
 _LOGS: dict[int, list[LogRecord]] = {}
+_LIBRARY_LOAD = threading.Lock()
+"""fmpy loads an FMU's library from inside its folder: os.chdir there, and back unless the
+load fails. The working directory is the process's, so instances made in threads take
+turns, and a failed load does not leave the process in a folder that is then removed."""
 _next_key = itertools.count(1)
 
 
@@ -109,8 +115,14 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
         kind = FMU2Model if model_exchange else FMU2Slave
-        self.slave = kind(guid=self.spec.guid, unzipDirectory=str(self._unzipped),
-                          modelIdentifier=self.spec.identifier, instanceName=instance_name)
+        with _LIBRARY_LOAD:
+            cwd = os.getcwd()
+            try:
+                self.slave = kind(guid=self.spec.guid, unzipDirectory=str(self._unzipped),
+                                  modelIdentifier=self.spec.identifier,
+                                  instanceName=instance_name)
+            finally:
+                os.chdir(cwd)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self._fresh = True
 
