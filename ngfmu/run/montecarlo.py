@@ -847,9 +847,11 @@ def connect(scheduler: str | None, workers: int | None) -> Any:
     # an ignored SIGINT, so that only this process stops (and says so) and closes them
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        # the workers import the tasks' module as they start (with the cluster), not when
+        # the first batch arrives
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address="127.0.0.1:0",
-                               silence_logs=40)
+                               silence_logs=40, preload=[__name__])
     finally:
         signal.signal(signal.SIGINT, previous)
     return Client(cluster)
