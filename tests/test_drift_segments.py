@@ -21,15 +21,19 @@ PROGRAMS = {"test_drift_segments": 8, "test_drift_taylor": 16}
 """Each program and the number of its checks."""
 
 
+def _build(tmp_path: Path, program: str, flags: list[str]) -> Path:
+    """tests/c/<program>.c linked with the propagator's core sources."""
+    sources = [str(ROOT / "tests" / "c" / f"{program}.c"), "drift_propagator.c",
+               "drift_taylor.c", "drift_field.c", "dop853.c"]
+    return compile_executable(CORE, sources, tmp_path / program, flags)
+
+
 @pytest.mark.parametrize("program", PROGRAMS)
 @pytest.mark.parametrize("sanitized", [False, True], ids=["plain", "asan-ubsan"])
 def test_program(tmp_path: Path, program: str, sanitized: bool) -> None:
     if sanitized and (why := sanitizers_unavailable(tmp_path)):
         pytest.skip(why)
-    sources = [str(ROOT / "tests" / "c" / f"{program}.c"), "drift_propagator.c",
-               "drift_taylor.c", "drift_field.c", "dop853.c"]
-    exe = compile_executable(CORE, sources, tmp_path / program,
-                             [*SANITIZERS, "-g"] if sanitized else [])
+    exe = _build(tmp_path, program, [*SANITIZERS, "-g"] if sanitized else [])
     res = subprocess.run([str(exe)], capture_output=True, text=True, check=False, timeout=120)
     failed = [line for line in res.stdout.splitlines() if not line.startswith("PASS")][:-1]
     assert res.returncode == 0, f"{res.stdout}\n{res.stderr}"
@@ -42,9 +46,7 @@ def test_program(tmp_path: Path, program: str, sanitized: bool) -> None:
 def test_default_tolerance_meets_1e5_arcsec_on_the_grid(tmp_path: Path) -> None:
     """NGDrift's default tolerance keeps a grid of coefficients, latitudes and initial axes
     (near both poles too) within 1e-5 arcsec of DOP853 at 1e-15 over 30 days."""
-    sources = [str(ROOT / "tests" / "c" / "test_drift_taylor.c"), "drift_propagator.c",
-               "drift_taylor.c", "drift_field.c", "dop853.c"]
-    exe = compile_executable(CORE, sources, tmp_path / "grid", [])
+    exe = _build(tmp_path, "test_drift_taylor", [])
     res = subprocess.run([str(exe), "grid", repr(TOLERANCE.start)], capture_output=True,
                          text=True, check=False, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr

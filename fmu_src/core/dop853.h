@@ -25,8 +25,8 @@
  * last step usually overshoots t_end; use dop853_dense to obtain the solution
  * at communication points inside [s.t_old, s.t].
  * The step and the dense stages are inline templates in dop853_step.h, for a caller that
- * evaluates its right-hand side better at all the nodes of a step at once (the drift
- * propagator's fixed base).
+ * evaluates its right-hand side better at all the nodes of a step at once, or inlined
+ * (the drift propagator's moving base, which inlines drift_rhs).
  */
 #ifndef NGFMU_DOP853_H
 #define NGFMU_DOP853_H

@@ -3,9 +3,8 @@
  *
  * dop853.c instantiates them for dop853_step and dop853_prepare_dense with a right-hand side
  * called through a pointer. A caller whose right-hand side is cheaper evaluated at all the
- * nodes of a step at once (a field that rotates uniformly in time: one sincos per step
- * instead of one per stage) instantiates them with its own functions, which the compiler
- * then inlines:
+ * nodes of a step at once, or inlined, instantiates them with its own functions, which the
+ * compiler then inlines (the drift propagator's moving base: drift_rhs, no prepare):
  *   prepare(t0, h, work)              before the stages of a trial step [t0, t0 + h] and
  *                                     before the extra dense stages of the accepted step;
  *   eval(node, t, y, dydt, work)      f(t, y) at stage `node` of that step (1 .. 15):

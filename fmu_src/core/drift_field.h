@@ -91,8 +91,7 @@ static inline void drift_torque_factors(const DriftField *field, double c, doubl
 
 /* The fixed-base right-hand side for a given vertical (ux, uy, uz) = up(tau): drift_torque
  * written out on scalars (the same operations in the same order, so the same bits; drift_rhs
- * calls it with up(tau) of cos and sin of tau, the propagator with its vertical at the
- * nodes of a step). */
+ * calls it with up(tau) of cos and sin of tau). */
 static inline void drift_rhs_fixed(const DriftField *field, double ux, double uy, double uz, const double *k,
                                    double *dk_dtau) {
     const double x = k[0], y = k[1], z = k[2];

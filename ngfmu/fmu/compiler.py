@@ -16,9 +16,9 @@ import fmpy
 
 WARNINGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wstrict-prototypes",
             "-Wmissing-prototypes", "-Wdouble-promotion")
-# -O3 over -O2: loop vectorisation of the integrator's stage sums and of the vertical at the
-# nodes of a step (25-35 % of a 30-day run, `ngfmu bench`); the same IEEE operations, so
-# the same bits as -O2.
+# -O3 over -O2: loop vectorisation of DOP853's stage sums and of the Taylor integrator's
+# rows of products (measured 25-35 % of a 30-day run when it was chosen, `ngfmu bench`);
+# the same IEEE operations, so the same bits as -O2.
 OPTIMIZATION = "-O3"
 SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
               "-fno-omit-frame-pointer")
