@@ -179,6 +179,39 @@ def test_state_restore_is_bit_exact(compensator, method):
     assert runs[0].tobytes() == runs[1].tobytes()
 
 
+def test_second_azimuth_read_late_is_the_unwrapped_azimuth(compensator):
+    """second computes sigma_hat only when it is read and counts the turns at every step:
+    read after days of steps that read k_hat alone, it is the bits of a run that read it at
+    every step, and both are the unwrapped atan2 of k_hat (the predicted axis starts near
+    the pole, so it turns about xi3)."""
+    s = compensator.slave
+    hat = compensator.value_references(HAT)
+    sigma = compensator.value_references(["sigma_hat"])
+
+    def run(read_every_step: bool) -> tuple[np.ndarray, list[float]]:
+        s.reset()
+        s.setInteger(compensator.value_references(["method"]), [METHODS["second"]])
+        s.setReal(compensator.value_references(["rho0", "sigma0", "m21", "m22"]),
+                  [0.02, 2.5, 0.03, -0.01])
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        axes, sigmas = [], []
+        for i in range(240):
+            s.doStep(i * 1800.0, 1800.0)
+            axes.append(s.getReal(hat))
+            if read_every_step or i == 239:
+                sigmas += s.getReal(sigma)
+        return np.array(axes), sigmas
+
+    axes, every = run(True)
+    _, late = run(False)
+    assert late[-1] == every[-1]
+    unwrapped = np.unwrap(np.concatenate([[2.5], np.arctan2(axes[:, 1], axes[:, 0])]))[1:]
+    assert abs(unwrapped[-1] - unwrapped[0]) > 2 * math.pi  # the azimuth turned
+    assert np.abs(np.array(every) - unwrapped).max() < 1e-9
+
+
 def _grid_errors(compensator, drift, method, m, days=(1, 3, 30)):
     """Max great-circle error (arcsec) per horizon over the latitude x rho0 grid."""
     errors = {d: [] for d in days}

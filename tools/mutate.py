@@ -86,6 +86,10 @@ HARMONIC_FIRST = "fmu_src/core/harmonic_first.c"
 # shims compile only the files they need: no FMU build at all). make_references is left
 # out for these: it runs the fixed-base FMUs without noise, which none of them changes.
 SEGMENT_PROGRAMS = ("tests/test_drift_segments.py::test_program[plain-test_drift_segments]",)
+AZIMUTH_LATE = (
+    "tests/test_compensator_fmu.py::test_second_azimuth_read_late_is_the_unwrapped_azimuth",
+    "tests/test_fmu_behaviour.py::test_geometry_read_late_equals_geometry_read_every_step",
+)
 TAYLOR_PROGRAMS = (
     "tests/test_drift_segments.py::test_program[plain-test_drift_taylor]",
     "tests/test_drift_segments.py::test_default_tolerance_meets_1e5_arcsec_on_the_grid",
@@ -136,6 +140,8 @@ HARMONIC_SHIM = (
 #: The FMUs each selected test needs: the session fixture builds only those (a third of
 #: the time of all of them). A test not listed here gets every FMU.
 FMUS_NEEDED: dict[str, tuple[str, ...]] = {
+    AZIMUTH_LATE[0]: ("NGCompensator",),
+    AZIMUTH_LATE[1]: ("NGDrift",),
     **dict.fromkeys((*MOVING_NGDRIFT, *NOISE_FMU,
                      "tests/test_moving_base.py::test_derivatives_hold_for_one_step_only",
                      MOVING_WITH_DRIFT),
@@ -278,6 +284,19 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the Jacobian's U_{j+1}' = 2 U_j + 2c U_j' - U_{j-1}' loses the factor 2 of U_j",
              (("fmu_src/core/drift_jacobian.c", "du_next = 2.0 * u + 2.0 * c * du - du_prev",
                "du_next = u + 2.0 * c * du - du_prev"),)),
+    # ---- the continuous azimuth: turns counted at every step, the atan2 when it is read
+    Mutation("anchor-crossing-sign",
+             "azimuth anchor: a counterclockwise crossing of the branch cut counted as -1",
+             (("fmu_src/core/drift_field.c", "if (a_upper && cross > 0) return 1.0;",
+               "if (a_upper && cross > 0) return -1.0;"),),
+             AZIMUTH_LATE, False),
+    Mutation("second-sigma-never-stale",
+             "NGCompensator second: sigma_hat not marked stale after a step (the old value read)",
+             (("fmu_src/models/NGCompensator/ngcompensator.c",
+               "status = second_approximation_axis(&state->second, tau, k, NULL);\n"
+               "        state->sigma_stale = 1;",
+               "status = second_approximation_axis(&state->second, tau, k, NULL);"),),
+             AZIMUTH_LATE[:1], False),
     # ---- the fixed base's Taylor integrator (drift_taylor.c)
     Mutation("taylor-turn-sign",
              "Taylor (two harmonics): the Earth's turn (K_y, -K_x, 0) with x's sign flipped",
